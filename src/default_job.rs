@@ -64,6 +64,7 @@ pub fn run() -> anyhow::Result<()> {
                 },
                 clamp_nodes: Vec::new(),
                 frame_interface: r.reduction.frame.clone(),
+                spin_axis: r.reduction.spin(),
             };
             let pb = crate::cli::stage_spinner();
             let t0 = std::time::Instant::now();

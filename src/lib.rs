@@ -20,6 +20,7 @@ pub mod reduction;
 pub use error::InputError;
 pub mod ema;
 pub mod signal;
+pub mod system;
 pub mod connectors;
 pub mod dynamics;
 pub mod updating;

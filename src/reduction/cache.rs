@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 /// File magic.
 pub const MAGIC: &[u8; 8] = b"RCMS-SE\0";
 /// Bump when the payload layout or the reduction's meaning changes.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER_LEN: usize = 8 + 4 + 32 + 32 + 8;
 
 /// The content key of a reduction: everything that determines the result.

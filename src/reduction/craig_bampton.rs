@@ -37,6 +37,11 @@ pub struct ReductionSettings {
     /// rotating-body terms); with it, centrifugal stress stiffening is computed.
     #[serde(default)]
     pub frame_interface: Option<String>,
+    /// Spin axis of the part (point, direction) in part coordinates, for the inertial-frame
+    /// gyroscopic and convective operators; `None`: the principal axis of the distinct
+    /// moment of inertia through the centre of mass (the symmetry axis of a rotor).
+    #[serde(default)]
+    pub spin_axis: Option<([f64; 3], [f64; 3])>,
 }
 
 /// Mass properties from the consistent mass matrix: exact for the discretized body.
@@ -379,6 +384,7 @@ pub fn reduce(
         &cp.m_orig,
         interfaces,
         settings.frame_interface.as_deref(),
+        settings.spin_axis,
     )?);
     progress("done");
     Ok(se)

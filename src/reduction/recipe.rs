@@ -79,6 +79,19 @@ pub struct ReductionSpec {
     /// Interface defining the floating frame (stress stiffening is computed with it held).
     #[serde(default)]
     pub frame: Option<String>,
+    /// Spin axis direction in part coordinates (default: the symmetry axis from the inertia).
+    #[serde(default)]
+    pub spin_axis: Option<[f64; 3]>,
+    /// A point on the spin axis, m (default: the centre of mass).
+    #[serde(default)]
+    pub spin_point: Option<[f64; 3]>,
+}
+
+impl ReductionSpec {
+    /// The (point, direction) of the spin axis when given; a point alone is ignored.
+    pub fn spin(&self) -> Option<([f64; 3], [f64; 3])> {
+        self.spin_axis.map(|a| (self.spin_point.unwrap_or([f64::NAN; 3]), a))
+    }
 }
 
 /// A recipe file: `units = "SI"`, `part = "path"` (mesh or part TOML, relative to the recipe),

@@ -37,6 +37,16 @@ pub struct RotatingInvariants {
     pub kg: Vec<DenseMatrix>,
     /// Interface whose reference node held the body in the prestress solves (frame condition).
     pub frame_interface: Option<String>,
+    /// A point on the spin (symmetry) axis, part coordinates (m).
+    pub spin_point: [f64; 3],
+    /// Unit spin axis, part coordinates.
+    pub spin_axis: [f64; 3],
+    /// Inertial-frame gyroscopic matrix for unit spin about the spin axis (skew; term
+    /// +Omega G q'), see [`crate::fe::convective`].
+    pub gyro_inertial: DenseMatrix,
+    /// Inertial-frame convective matrix for unit spin (term -Omega^2 B q; use together with the
+    /// stress stiffening, which cancels it for rigid motion).
+    pub convective: DenseMatrix,
 }
 
 /// skew(e) so that skew(e) v = e x v.
@@ -185,7 +195,29 @@ pub fn compute(
     frame_interface: Option<&str>,
 ) -> anyhow::Result<RotatingInvariants> {
     let asm = crate::fe::assembly::assemble(mesh)?;
-    compute_with_mass(se, mesh, &asm.m, interfaces, frame_interface)
+    compute_with_mass(se, mesh, &asm.m, interfaces, frame_interface, None)
+}
+
+/// The spin axis of a body: the given one (a NaN point means the centre of mass), else the
+/// principal axis whose moment differs most from the other two, through the centre of mass.
+pub fn spin_axis_of(mass: &super::craig_bampton::MassProperties, given: Option<([f64; 3], [f64; 3])>) -> anyhow::Result<([f64; 3], [f64; 3])> {
+    let c = mass.centre_of_mass;
+    if let Some((p, a)) = given {
+        let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        anyhow::ensure!(n.is_finite() && n > 0.0, "spin_axis {a:?} must be a non-zero vector");
+        let p = if p.iter().all(|v| v.is_finite()) { p } else { c };
+        return Ok((p, [a[0] / n, a[1] / n, a[2] / n]));
+    }
+    let j = nalgebra::Matrix3::from_fn(|a, b| mass.inertia_com[a][b]);
+    let eig = nalgebra::SymmetricEigen::new(j);
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let l: Vec<f64> = idx.iter().map(|&i| eig.eigenvalues[i]).collect();
+    let pick = if l[1] - l[0] > l[2] - l[1] { idx[0] } else { idx[2] };
+    let v = eig.eigenvectors.column(pick);
+    // A reproducible sign: the largest component positive.
+    let s = if v.iter().fold(0.0f64, |m, x| if x.abs() > m.abs() { *x } else { m }) < 0.0 { -1.0 } else { 1.0 };
+    Ok((c, [s * v[0], s * v[1], s * v[2]]))
 }
 
 /// [`compute`] with the mesh's assembled mass matrix `m` (original numbering) already at hand,
@@ -196,6 +228,7 @@ pub fn compute_with_mass(
     m: &SparseColMat<usize, f64>,
     interfaces: &[Interface],
     frame_interface: Option<&str>,
+    spin: Option<([f64; 3], [f64; 3])>,
 ) -> anyhow::Result<RotatingInvariants> {
     let ms = scalar_mass(m);
     let r = se.recovery.to_faer();
@@ -225,6 +258,19 @@ pub fn compute_with_mass(
             q.push((ra[a].transpose() * &mx).col(0).iter().copied().collect());
         }
     }
+    // Inertial-frame operators about the spin axis: sum_a R_a^T X_s R_a for X = G, B.
+    let (spin_point, spin_axis) = spin_axis_of(&se.mass_full, spin)?;
+    let (gs, bs) = crate::fe::convective::assemble_convective(mesh, spin_point, spin_axis)?;
+    let gsc = scalar_mass(&gs);
+    let bsc = scalar_mass(&bs);
+    let mut gr = Mat::<f64>::zeros(nr, nr);
+    let mut br = Mat::<f64>::zeros(nr, nr);
+    for a in 0..3 {
+        gr += ra[a].transpose() * (&gsc * &ra[a]);
+        br += ra[a].transpose() * (&bsc * &ra[a]);
+    }
+    let gr = Mat::from_fn(nr, nr, |i, j| 0.5 * (gr[(i, j)] - gr[(j, i)]));
+    let br = Mat::from_fn(nr, nr, |i, j| 0.5 * (br[(i, j)] + br[(j, i)]));
     let mut kg = Vec::new();
     if let Some(fi) = frame_interface {
         let ops = prestress_operators(mesh, interfaces, &se.clamped_nodes(), fi)?;
@@ -234,7 +280,17 @@ pub fn compute_with_mass(
             kg.push(DenseMatrix::from_faer(kr.as_ref()));
         }
     }
-    Ok(RotatingInvariants { p, s, q, kg, frame_interface: frame_interface.map(|s| s.to_string()) })
+    Ok(RotatingInvariants {
+        p,
+        s,
+        q,
+        kg,
+        frame_interface: frame_interface.map(|s| s.to_string()),
+        spin_point,
+        spin_axis,
+        gyro_inertial: DenseMatrix::from_faer(gr.as_ref()),
+        convective: DenseMatrix::from_faer(br.as_ref()),
+    })
 }
 
 /// The six mesh-level geometric stiffness matrices (original numbering) under the prestress

@@ -1,0 +1,815 @@
+//! Linear analyses of the assembled system: matrices at a working point, modes at rest with
+//! energy shares, complex modes over speed (Campbell) with whirl and MAC tracking, critical
+//! speeds, and FRFs between sensors by modal superposition.
+//!
+//! Spinning parts use the inertial-frame (stationary) description of an axisymmetric body,
+//! [`crate::fe::convective`]: gyroscopic `Omega G` from the part's invariants and, with stress
+//! stiffening on, `Omega^2 (K_sigma - B)`. Rigid rotors add `-Omega J_p skew(e)` to their
+//! rotational DOFs. The linear model is frozen at the reference configuration (all spin angles
+//! zero); each body spins about its own axis at the component of its absolute angular velocity
+//! along that axis (see docs/SYSTEM_MODEL.md for what this neglects on the tumbling shaft).
+
+use super::model::{BodyRef, SystemModel};
+use crate::reduction::coupling::CouplingKind;
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Mat, c64};
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+
+/// Whirl direction of a mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Whirl {
+    /// Same sense as the spin.
+    Forward,
+    /// Against the spin.
+    Backward,
+    /// No clear orbit (axial, torsional, planar).
+    Mixed,
+}
+
+/// A dense block of a part in system coordinates.
+#[derive(Debug, Clone)]
+pub struct PartBlock {
+    /// First DOF.
+    pub offset: usize,
+    /// Stiffness.
+    pub k: Mat<f64>,
+    /// Mass.
+    pub m: Mat<f64>,
+}
+
+/// Speed-dependent terms of one spinning body.
+#[derive(Debug, Clone)]
+pub struct SpinTerm {
+    /// Body name.
+    pub body: String,
+    /// Body spin speed per reference speed.
+    pub ratio: f64,
+    /// Gyroscopic matrix for unit spin (term +Omega G q').
+    pub g: SparseColMat<usize, f64>,
+    /// Speed stiffening for unit spin squared (term +Omega^2 Kw q), when computed.
+    pub kw: Option<SparseColMat<usize, f64>>,
+}
+
+/// Assembled matrices of the system at the working point.
+#[derive(Debug, Clone)]
+pub struct LinearSystem {
+    /// DOFs.
+    pub n: usize,
+    /// Stiffness.
+    pub k: SparseColMat<usize, f64>,
+    /// Mass.
+    pub m: SparseColMat<usize, f64>,
+    /// Damping (parts and connectors).
+    pub c: SparseColMat<usize, f64>,
+    /// Spinning bodies.
+    pub spin: Vec<SpinTerm>,
+    /// Part blocks (for energies).
+    pub blocks: Vec<PartBlock>,
+    /// Connectors left out.
+    pub disabled: Vec<String>,
+}
+
+/// T X T^T for a part: its 3-vectors (interface translations/rotations, contact nodes) rotate
+/// with the part placement `q`; modal coordinates do not.
+fn rotate_block(x: &Mat<f64>, groups: &[[usize; 3]], q: &Matrix3<f64>) -> Mat<f64> {
+    let mut y = x.clone();
+    if (q - Matrix3::identity()).abs().max() < 1e-15 {
+        return y;
+    }
+    let n = x.nrows();
+    for g in groups {
+        for j in 0..n {
+            let v = [y[(g[0], j)], y[(g[1], j)], y[(g[2], j)]];
+            for a in 0..3 {
+                y[(g[a], j)] = q[(a, 0)] * v[0] + q[(a, 1)] * v[1] + q[(a, 2)] * v[2];
+            }
+        }
+    }
+    for g in groups {
+        for i in 0..n {
+            let v = [y[(i, g[0])], y[(i, g[1])], y[(i, g[2])]];
+            for a in 0..3 {
+                y[(i, g[a])] = q[(a, 0)] * v[0] + q[(a, 1)] * v[1] + q[(a, 2)] * v[2];
+            }
+        }
+    }
+    y
+}
+
+fn groups_of(se: &crate::reduction::craig_bampton::Superelement) -> Vec<[usize; 3]> {
+    let mut g = Vec::new();
+    for i in &se.interfaces {
+        for c in i.dofs.chunks(3) {
+            if c.len() == 3 {
+                g.push([c[0], c[1], c[2]]);
+            }
+        }
+    }
+    g
+}
+
+fn dense_triplets(t: &mut Vec<Triplet<usize, usize, f64>>, off: usize, x: &Mat<f64>) {
+    for j in 0..x.ncols() {
+        for i in 0..x.nrows() {
+            let v = x[(i, j)];
+            if v != 0.0 {
+                t.push(Triplet::new(off + i, off + j, v));
+            }
+        }
+    }
+}
+
+fn sparse(n: usize, t: &[Triplet<usize, usize, f64>]) -> anyhow::Result<SparseColMat<usize, f64>> {
+    SparseColMat::try_new_from_triplets(n, n, t).map_err(|e| anyhow::anyhow!("system assembly: {e:?}"))
+}
+
+/// Assemble the system matrices. Connectors named in `disable` are left out (e.g. the hand).
+pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]) -> anyhow::Result<LinearSystem> {
+    for d in disable {
+        if !model.connectors.iter().any(|c| &c.name == d) {
+            anyhow::bail!("connector '{d}' (to disable) is not a connector of the model");
+        }
+    }
+    let n = model.ndof;
+    let mut tk = Vec::new();
+    let mut tm = Vec::new();
+    let mut tc = Vec::new();
+    let mut blocks = Vec::new();
+    let mut spin = Vec::new();
+    let ref_ratio = model.reference_ratio();
+    for (pi, p) in model.parts.iter().enumerate() {
+        let groups = groups_of(&p.se);
+        let k = rotate_block(&p.se.k.to_faer(), &groups, &p.rot);
+        let m = rotate_block(&p.se.m.to_faer(), &groups, &p.rot);
+        dense_triplets(&mut tk, p.offset, &k);
+        dense_triplets(&mut tm, p.offset, &m);
+        let nr = k.nrows();
+        let mut c = Mat::<f64>::zeros(nr, nr);
+        if let Some([a, b]) = p.rayleigh {
+            c = &m * faer::Scale(a) + &k * faer::Scale(b);
+        }
+        if let Some(z) = p.modal_damping {
+            // Modal coordinates: DOFs not in any interface.
+            let mut is_b = vec![false; nr];
+            for i in &p.se.interfaces {
+                for &d in &i.dofs {
+                    is_b[d] = true;
+                }
+            }
+            for j in 0..nr {
+                if !is_b[j] {
+                    let (kj, mj) = (p.se.k.get(j, j), p.se.m.get(j, j));
+                    if kj > 0.0 && mj > 0.0 {
+                        c[(j, j)] += 2.0 * z * (kj * mj).sqrt();
+                    }
+                }
+            }
+        }
+        dense_triplets(&mut tc, p.offset, &c);
+        let omega = model.body_omega(BodyRef::Part(pi));
+        if omega.norm() > 0.0 {
+            if let Some(rot) = &p.se.rotating {
+                let e = p.rot * Vector3::from(rot.spin_axis);
+                let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
+                let g = rotate_block(&rot.gyro_inertial.to_faer(), &groups, &p.rot);
+                let mut tg = Vec::new();
+                dense_triplets(&mut tg, p.offset, &g);
+                let kw = if stress_stiffening {
+                    match rot.stress_stiffening(rot.spin_axis) {
+                        Some(ks) => {
+                            let kw = &ks - rot.convective.to_faer();
+                            let kw = rotate_block(&kw, &groups, &p.rot);
+                            let mut t = Vec::new();
+                            dense_triplets(&mut t, p.offset, &kw);
+                            Some(sparse(n, &t)?)
+                        }
+                        None => {
+                            eprintln!("warning: part '{}' has no stress stiffening (no frame interface in its recipe); spin stiffening left out", p.name);
+                            None
+                        }
+                    }
+                } else {
+                    None
+                };
+                spin.push(SpinTerm { body: p.name.clone(), ratio, g: sparse(n, &tg)?, kw });
+            } else {
+                anyhow::bail!("part '{}' spins but its superelement has no rotating-body terms", p.name);
+            }
+        }
+        blocks.push(PartBlock { offset: p.offset, k, m });
+    }
+    for (ri, r) in model.rigid.iter().enumerate() {
+        let o = r.offset;
+        for d in 0..3 {
+            tm.push(Triplet::new(o + d, o + d, r.mass));
+        }
+        for a in 0..3 {
+            for b in 0..3 {
+                tm.push(Triplet::new(o + 3 + a, o + 3 + b, r.inertia[(a, b)]));
+            }
+        }
+        let omega = model.body_omega(BodyRef::Rigid(ri));
+        if omega.norm() > 0.0 {
+            // Axisymmetric rotor about its own spin axis: -Omega Jp skew(e).
+            let e = omega.normalize();
+            let jp = e.dot(&(r.inertia * e));
+            let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
+            let sk = super::model::skew(&e);
+            let mut tg = Vec::new();
+            for a in 0..3 {
+                for b in 0..3 {
+                    if sk[(a, b)] != 0.0 {
+                        tg.push(Triplet::new(o + 3 + a, o + 3 + b, -jp * sk[(a, b)]));
+                    }
+                }
+            }
+            spin.push(SpinTerm { body: r.name.clone(), ratio, g: sparse(n, &tg)?, kw: None });
+        }
+    }
+    for pm in &model.point_masses {
+        if let Some(d) = pm.attach.dofs {
+            // u(at) = u - r x theta: E = [I, -skew(r)]
+            let r = pm.at - pm.attach.node;
+            let sk = -super::model::skew(&r);
+            let e = |i: usize, j: usize| -> f64 {
+                if j < 3 { if i == j { 1.0 } else { 0.0 } } else { sk[(i, j - 3)] }
+            };
+            for a in 0..6 {
+                for b in 0..6 {
+                    let v: f64 = (0..3).map(|i| e(i, a) * e(i, b)).sum::<f64>() * pm.mass;
+                    if v != 0.0 {
+                        tm.push(Triplet::new(d[a], d[b], v));
+                    }
+                }
+            }
+        }
+    }
+    for c in &model.connectors {
+        if disable.contains(&c.name) {
+            continue;
+        }
+        for (a, &da) in c.dofs.iter().enumerate() {
+            for (b, &db) in c.dofs.iter().enumerate() {
+                if c.k[(a, b)] != 0.0 {
+                    tk.push(Triplet::new(da, db, c.k[(a, b)]));
+                }
+                if c.c[(a, b)] != 0.0 {
+                    tc.push(Triplet::new(da, db, c.c[(a, b)]));
+                }
+            }
+        }
+    }
+    Ok(LinearSystem { n, k: sparse(n, &tk)?, m: sparse(n, &tm)?, c: sparse(n, &tc)?, spin, blocks, disabled: disable.to_vec() })
+}
+
+/// Modes at rest (undamped, speed zero) and the system projected on them.
+#[derive(Debug, Clone)]
+pub struct ModalBasis {
+    /// Undamped frequencies at rest (Hz).
+    pub frequencies_hz: Vec<f64>,
+    /// Mode shapes (n x m), mass-normalized.
+    pub phi: Mat<f64>,
+    /// Projected stiffness (diagonal omega^2 up to round-off).
+    pub k: Mat<f64>,
+    /// Projected damping.
+    pub c: Mat<f64>,
+    /// Projected gyroscopic matrices with their speed ratios.
+    pub g: Vec<(f64, Mat<f64>)>,
+    /// Projected speed stiffening with their speed ratios.
+    pub kw: Vec<(f64, Mat<f64>)>,
+    /// True when every mode of the system is in the basis (dense solve).
+    pub complete: bool,
+}
+
+fn project(a: &SparseColMat<usize, f64>, phi: &Mat<f64>) -> Mat<f64> {
+    let ap = a * phi;
+    phi.transpose() * ap
+}
+
+fn to_dense(a: &SparseColMat<usize, f64>) -> Mat<f64> {
+    let mut d = Mat::<f64>::zeros(a.nrows(), a.ncols());
+    let cp = a.symbolic().col_ptr();
+    let ri = a.symbolic().row_idx();
+    for j in 0..a.ncols() {
+        for p in cp[j]..cp[j + 1] {
+            d[(ri[p], j)] += a.val()[p];
+        }
+    }
+    d
+}
+
+/// Modes at rest: all of them (dense) when the system has at most `full_limit` DOFs, else the
+/// `n_modes` lowest by shift-invert Lanczos; then the projection of every matrix on them.
+pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> anyhow::Result<ModalBasis> {
+    let n = sys.n;
+    anyhow::ensure!(n > 0, "the system has no degrees of freedom");
+    let (freqs, phi, complete) = if n <= full_limit {
+        let (lam, x) = crate::eigen::dense::dense_generalized(to_dense(&sys.k).as_ref(), to_dense(&sys.m).as_ref())?;
+        let m = n_modes.max(1).min(n);
+        let f: Vec<f64> = lam.iter().take(m).map(|&l| crate::eigen::lanczos::lambda_to_hz(l)).collect();
+        let phi = x.subcols(0, m).to_owned();
+        (f, phi, m == n)
+    } else {
+        let opts = crate::eigen::lanczos::EigenOptions { n_modes: n_modes.max(1).min(n), sturm_check: false, verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), ..Default::default() };
+        let sol = crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?;
+        (sol.frequencies_hz.clone(), sol.vectors, false)
+    };
+    // Mass-normalize (the dense solver returns M-orthonormal vectors too; make sure).
+    let mut phi = phi;
+    let mp = sys.m.as_ref() * &phi;
+    for j in 0..phi.ncols() {
+        let s: f64 = (0..n).map(|i| phi[(i, j)] * mp[(i, j)]).sum::<f64>();
+        if s > 0.0 {
+            let f = 1.0 / s.sqrt();
+            for i in 0..n {
+                phi[(i, j)] *= f;
+            }
+        }
+    }
+    let k = project(&sys.k, &phi);
+    let c = project(&sys.c, &phi);
+    let g = sys.spin.iter().map(|s| (s.ratio, project(&s.g, &phi))).collect();
+    let kw = sys.spin.iter().filter_map(|s| s.kw.as_ref().map(|k| (s.ratio, project(k, &phi)))).collect();
+    Ok(ModalBasis { frequencies_hz: freqs, phi, k, c, g, kw, complete })
+}
+
+/// One mode at rest with its energy distribution.
+#[derive(Debug, Clone, Serialize)]
+pub struct RestMode {
+    /// 1-based index.
+    pub index: usize,
+    /// Undamped frequency (Hz).
+    pub frequency_hz: f64,
+    /// Damping ratio of the damped mode nearest to it.
+    pub damping_ratio: f64,
+    /// "lateral", "axial", "torsional" or "rigid".
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Words: what moves against what.
+    pub description: String,
+    /// Strain energy shares of parts and connectors (sum 1), largest first.
+    pub strain_energy: Vec<(String, f64)>,
+    /// Kinetic energy shares of bodies (sum 1), largest first.
+    pub kinetic_energy: Vec<(String, f64)>,
+}
+
+fn quad_block(x: &Mat<f64>, v: &[f64]) -> f64 {
+    let n = v.len();
+    let mut s = 0.0;
+    for j in 0..n {
+        if v[j] == 0.0 {
+            continue;
+        }
+        let mut t = 0.0;
+        for i in 0..n {
+            t += x[(i, j)] * v[i];
+        }
+        s += t * v[j];
+    }
+    s
+}
+
+/// Displacement of every node of part `p` in system axes, for system vector `q`.
+pub fn part_displacements(model: &SystemModel, p: usize, q: &[f64]) -> Vec<Vector3<f64>> {
+    let part = &model.parts[p];
+    let nr = part.se.k.nrows;
+    // System DOFs -> part coordinates (inverse rotation of the 3-groups).
+    let mut ql: Vec<f64> = q[part.offset..part.offset + nr].to_vec();
+    let rt = part.rot.transpose();
+    for g in groups_of(&part.se) {
+        let v = Vector3::new(ql[g[0]], ql[g[1]], ql[g[2]]);
+        let w = rt * v;
+        for a in 0..3 {
+            ql[g[a]] = w[a];
+        }
+    }
+    let rec = &part.se.recovery;
+    let nn = part.mesh.node_count();
+    let mut out = vec![Vector3::zeros(); nn];
+    for (j, &qj) in ql.iter().enumerate() {
+        if qj == 0.0 {
+            continue;
+        }
+        let col = rec.col(j);
+        for i in 0..nn {
+            out[i] += Vector3::new(col[3 * i], col[3 * i + 1], col[3 * i + 2]) * qj;
+        }
+    }
+    out.into_iter().map(|u| part.rot * u).collect()
+}
+
+/// Element mass shared evenly by its nodes: weights for classifying nodal motion.
+fn lumped_node_mass(mesh: &crate::mesh::Mesh) -> Vec<f64> {
+    let mut w = vec![0.0; mesh.node_count()];
+    for e in &mesh.elements {
+        let x: Vec<[f64; 3]> = e.nodes.iter().map(|&n| mesh.coords[n]).collect();
+        let v = crate::fe::element::element_volume(e.kind, &x).unwrap_or(0.0);
+        let m = v * mesh.materials.get(e.material).map(|m| m.density).unwrap_or(0.0) / e.nodes.len() as f64;
+        for &n in &e.nodes {
+            w[n] += m;
+        }
+    }
+    w
+}
+
+/// Classify and describe the modes at rest.
+pub fn rest_modes(model: &SystemModel, sys: &LinearSystem, basis: &ModalBasis) -> anyhow::Result<Vec<RestMode>> {
+    let fref = &model.frames[model.reference];
+    let e = fref.spin_axis.unwrap_or_else(Vector3::z);
+    let p0 = fref.origin;
+    // Damping ratios of the damped modes at rest, matched by frequency.
+    let eye = Mat::<f64>::identity(basis.k.nrows(), basis.k.nrows());
+    let cm = crate::complex_modes::complex_modes(eye.as_ref(), basis.c.as_ref(), basis.k.as_ref())?;
+    let weights: Vec<Vec<f64>> = model.parts.iter().map(|p| lumped_node_mass(&p.mesh)).collect();
+    let mut out = Vec::new();
+    for (j, &f) in basis.frequencies_hz.iter().enumerate() {
+        let v: Vec<f64> = (0..sys.n).map(|i| basis.phi[(i, j)]).collect();
+        let mut strain = Vec::new();
+        let mut kinetic = Vec::new();
+        for (p, b) in model.parts.iter().zip(&sys.blocks) {
+            let vb = &v[b.offset..b.offset + b.k.nrows()];
+            strain.push((p.name.clone(), quad_block(&b.k, vb).max(0.0)));
+            kinetic.push((p.name.clone(), quad_block(&b.m, vb).max(0.0)));
+        }
+        for r in &model.rigid {
+            let o = r.offset;
+            let u = Vector3::new(v[o], v[o + 1], v[o + 2]);
+            let t = Vector3::new(v[o + 3], v[o + 4], v[o + 5]);
+            kinetic.push((r.name.clone(), r.mass * u.norm_squared() + t.dot(&(r.inertia * t))));
+        }
+        for c in &model.connectors {
+            if sys.disabled.contains(&c.name) {
+                continue;
+            }
+            let vl: Vec<f64> = c.dofs.iter().map(|&d| v[d]).collect();
+            strain.push((c.name.clone(), quad_block(&c.k, &vl).max(0.0)));
+        }
+        let norm = |x: &mut Vec<(String, f64)>| {
+            let s: f64 = x.iter().map(|p| p.1).sum();
+            if s > 0.0 {
+                x.iter_mut().for_each(|p| p.1 /= s);
+            }
+            x.sort_by(|a, b| b.1.total_cmp(&a.1));
+            x.retain(|p| p.1 >= 0.005);
+        };
+        norm(&mut strain);
+        norm(&mut kinetic);
+        // Motion type from the nodal motion of every part and rigid body.
+        let (mut ax, mut lat, mut circ) = (0.0, 0.0, 0.0);
+        for (pi, p) in model.parts.iter().enumerate() {
+            let u = part_displacements(model, pi, &v);
+            let w = &weights[pi];
+            for (k, uk) in u.iter().enumerate() {
+                let x = p.to_system(p.mesh.coords[k]) - p0;
+                let r = x - e * e.dot(&x);
+                let ua = e.dot(uk);
+                let up = uk - e * ua;
+                ax += w[k] * ua * ua;
+                lat += w[k] * up.norm_squared();
+                if r.norm() > 1e-9 {
+                    let t = e.cross(&r.normalize());
+                    circ += w[k] * t.dot(&up).powi(2);
+                }
+            }
+        }
+        for r in &model.rigid {
+            let o = r.offset;
+            let u = Vector3::new(v[o], v[o + 1], v[o + 2]);
+            let ua = e.dot(&u);
+            ax += r.mass * ua * ua;
+            let up = u - e * ua;
+            lat += r.mass * up.norm_squared();
+            let x = r.centre - p0;
+            let rr = x - e * e.dot(&x);
+            if rr.norm() > 1e-9 {
+                circ += r.mass * e.cross(&rr.normalize()).dot(&up).powi(2);
+            }
+        }
+        let rigid = f.abs() < 1e-3 * basis.frequencies_hz.iter().cloned().fold(1.0, f64::max).max(1.0) && f.abs() < 1.0;
+        let kind = if rigid {
+            "rigid"
+        } else if ax > lat {
+            "axial"
+        } else if lat > 0.0 && circ / lat > 0.8 {
+            "torsional"
+        } else {
+            "lateral"
+        };
+        let top = |x: &Vec<(String, f64)>, n: usize| -> String {
+            x.iter().take(n).map(|(s, v)| format!("{s} {:.0} %", 100.0 * v)).collect::<Vec<_>>().join(", ")
+        };
+        let description = if rigid {
+            format!("rigid-body motion: {}", top(&kinetic, 3))
+        } else {
+            format!("{kind}: moving {}; deforming {}", top(&kinetic, 3), top(&strain, 3))
+        };
+        let zeta = cm
+            .iter()
+            .filter(|m| m.frequency_hz > 0.0)
+            .min_by(|a, b| (a.frequency_hz - f).abs().total_cmp(&(b.frequency_hz - f).abs()))
+            .map(|m| m.damping_ratio)
+            .unwrap_or(0.0);
+        out.push(RestMode { index: j + 1, frequency_hz: f, damping_ratio: zeta, kind: kind.into(), description, strain_energy: strain, kinetic_energy: kinetic });
+    }
+    Ok(out)
+}
+
+/// A Campbell diagram.
+#[derive(Debug, Clone, Serialize)]
+pub struct Campbell {
+    /// Reference rotor.
+    pub reference: String,
+    /// Reference speeds (rpm).
+    pub speeds_rpm: Vec<f64>,
+    /// Tracked branches.
+    pub modes: Vec<CampbellMode>,
+    /// Crossings of order lines with branches.
+    pub critical_speeds: Vec<CriticalSpeed>,
+    /// Orders: label and Hz per reference rpm.
+    pub orders: Vec<(String, f64)>,
+    /// Operating range of the reference rotor (rpm).
+    pub speed_range_rpm: [f64; 2],
+}
+
+/// One tracked branch.
+#[derive(Debug, Clone, Serialize)]
+pub struct CampbellMode {
+    /// Damped frequency per speed (Hz).
+    pub frequencies_hz: Vec<f64>,
+    /// Whirl per speed.
+    pub whirl: Vec<Whirl>,
+    /// Damping ratio per speed.
+    pub damping_ratio: Vec<f64>,
+    /// MAC of the tracking step into each speed (1 at the first).
+    pub tracking_mac: Vec<f64>,
+}
+
+/// A crossing.
+#[derive(Debug, Clone, Serialize)]
+pub struct CriticalSpeed {
+    /// Order label.
+    pub order: String,
+    /// Reference speed (rpm).
+    pub rpm: f64,
+    /// Branch index (0-based).
+    pub mode: usize,
+    /// Frequency at the crossing (Hz).
+    pub frequency_hz: f64,
+    /// Whirl of the branch there.
+    pub whirl: Whirl,
+    /// Inside the operating range.
+    pub in_speed_range: bool,
+}
+
+/// Rows measuring lateral motion at the whirl reference points: (row over system DOFs for
+/// p1, for p2), p1 x p2 = the body's spin direction.
+fn whirl_rows(model: &SystemModel) -> Vec<(Vec<(usize, f64)>, Vec<(usize, f64)>)> {
+    let mut out = Vec::new();
+    let filter = model.spec.analysis.whirl_reference.clone();
+    let mut add = |body: BodyRef, dofs: [usize; 3], name: String| {
+        if let Some(f) = &filter {
+            if !name.eq_ignore_ascii_case(f) && !name.split('.').next().map(|b| b.eq_ignore_ascii_case(f)).unwrap_or(false) {
+                return;
+            }
+        }
+        let w = model.body_omega(body);
+        if w.norm() == 0.0 {
+            return;
+        }
+        let e = w.normalize();
+        let fr = super::model::frame_from_axis(e, None);
+        let (p1, p2) = (fr.column(0).into_owned(), fr.column(1).into_owned());
+        out.push(((0..3).map(|i| (dofs[i], p1[i])).collect(), (0..3).map(|i| (dofs[i], p2[i])).collect()));
+    };
+    for (pi, p) in model.parts.iter().enumerate() {
+        for i in &p.se.interfaces {
+            if i.kind != CouplingKind::Nodes {
+                let o = p.offset;
+                add(BodyRef::Part(pi), [o + i.dofs[0], o + i.dofs[1], o + i.dofs[2]], format!("{}.{}", p.name, i.name));
+            }
+        }
+    }
+    for (ri, r) in model.rigid.iter().enumerate() {
+        let o = r.offset;
+        add(BodyRef::Rigid(ri), [o, o + 1, o + 2], r.name.clone());
+    }
+    out
+}
+
+/// Damped complex modes of the projected system at reference speed `omega_ref` (rad/s).
+pub fn modes_at_speed(basis: &ModalBasis, omega_ref: f64) -> anyhow::Result<Vec<crate::complex_modes::ComplexMode>> {
+    let m = basis.k.nrows();
+    let mut c = basis.c.clone();
+    for (r, g) in &basis.g {
+        c += g * faer::Scale(r * omega_ref);
+    }
+    let mut k = basis.k.clone();
+    for (r, kw) in &basis.kw {
+        k += kw * faer::Scale((r * omega_ref).powi(2));
+    }
+    let eye = Mat::<f64>::identity(m, m);
+    crate::complex_modes::complex_modes(eye.as_ref(), c.as_ref(), k.as_ref())
+}
+
+fn cmac(a: &[c64], b: &[c64]) -> f64 {
+    let mut ab = c64::new(0.0, 0.0);
+    let (mut aa, mut bb) = (0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        ab += x.conj() * y;
+        aa += x.norm_sqr();
+        bb += y.norm_sqr();
+    }
+    if aa > 0.0 && bb > 0.0 { ab.norm_sqr() / (aa * bb) } else { 0.0 }
+}
+
+/// The Campbell diagram at `speeds_rpm` of the reference rotor `reference` (a spinning frame;
+/// default the model's), branches up to `f_max_hz`.
+pub fn campbell(model: &SystemModel, basis: &ModalBasis, speeds_rpm: &[f64], reference: Option<&str>, f_max_hz: f64) -> anyhow::Result<Campbell> {
+    anyhow::ensure!(!speeds_rpm.is_empty(), "campbell: no speeds");
+    let refi = match reference {
+        None => model.reference,
+        Some(r) => {
+            let i = model.frames.iter().position(|f| f.name == r).ok_or_else(|| anyhow::anyhow!("--reference '{r}' is not a frame of the model"))?;
+            anyhow::ensure!(model.frames[i].spin_axis.is_some() && model.rotor_speed(i, 1.0) != 0.0, "--reference '{r}' does not spin");
+            i
+        }
+    };
+    // Speed of the model's reference per unit speed of the chosen reference.
+    let per = 1.0 / model.rotor_speed(refi, 1.0);
+    let rows = whirl_rows(model);
+    let wphi: Vec<(Vec<f64>, Vec<f64>)> = rows
+        .iter()
+        .map(|(a, b)| {
+            let m = basis.phi.ncols();
+            let f = |r: &Vec<(usize, f64)>| (0..m).map(|j| r.iter().map(|&(d, c)| c * basis.phi[(d, j)]).sum()).collect::<Vec<f64>>();
+            (f(a), f(b))
+        })
+        .collect();
+    let whirl_of = |z: &[c64]| -> Whirl {
+        let (mut s, mut tot) = (0.0, 0.0);
+        for (a, b) in &wphi {
+            let x: c64 = a.iter().zip(z).map(|(p, q)| q * p).sum();
+            let y: c64 = b.iter().zip(z).map(|(p, q)| q * p).sum();
+            s += -2.0 * (x.conj() * y).im;
+            tot += x.norm_sqr() + y.norm_sqr();
+        }
+        if tot <= 0.0 {
+            return Whirl::Mixed;
+        }
+        let w = s / tot;
+        if w > 0.2 {
+            Whirl::Forward
+        } else if w < -0.2 {
+            Whirl::Backward
+        } else {
+            Whirl::Mixed
+        }
+    };
+    let fmin = 1e-3;
+    let mut branches: Vec<CampbellMode> = Vec::new();
+    let mut last: Vec<Vec<c64>> = Vec::new();
+    for (si, &rpm) in speeds_rpm.iter().enumerate() {
+        anyhow::ensure!(rpm.is_finite(), "campbell: speed {rpm} rpm is not finite");
+        let omega = rpm * std::f64::consts::TAU / 60.0 * per;
+        let modes: Vec<_> = modes_at_speed(basis, omega)?.into_iter().filter(|m| m.frequency_hz > fmin).collect();
+        if si == 0 {
+            for m in modes.iter().filter(|m| m.frequency_hz <= f_max_hz) {
+                branches.push(CampbellMode { frequencies_hz: vec![m.frequency_hz], whirl: vec![whirl_of(&m.shape)], damping_ratio: vec![m.damping_ratio], tracking_mac: vec![1.0] });
+                last.push(m.shape.clone());
+            }
+            continue;
+        }
+        // Greedy assignment by MAC, tie-broken by frequency closeness.
+        let mut pairs = Vec::new();
+        for (bi, s) in last.iter().enumerate() {
+            let fprev = *branches[bi].frequencies_hz.last().unwrap_or(&0.0);
+            for (mi, m) in modes.iter().enumerate() {
+                let mac = cmac(s, &m.shape);
+                let df = (m.frequency_hz - fprev).abs() / fprev.max(1e-9);
+                pairs.push((mac - 0.1 * df.min(1.0), bi, mi, mac));
+            }
+        }
+        pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut bused = vec![false; last.len()];
+        let mut mused = vec![false; modes.len()];
+        for (_, bi, mi, mac) in pairs {
+            if bused[bi] || mused[mi] {
+                continue;
+            }
+            bused[bi] = true;
+            mused[mi] = true;
+            let m = &modes[mi];
+            branches[bi].frequencies_hz.push(m.frequency_hz);
+            branches[bi].whirl.push(whirl_of(&m.shape));
+            branches[bi].damping_ratio.push(m.damping_ratio);
+            branches[bi].tracking_mac.push(mac);
+            last[bi] = m.shape.clone();
+        }
+        for (bi, used) in bused.iter().enumerate() {
+            if !used {
+                branches[bi].frequencies_hz.push(f64::NAN);
+                branches[bi].whirl.push(Whirl::Mixed);
+                branches[bi].damping_ratio.push(f64::NAN);
+                branches[bi].tracking_mac.push(0.0);
+            }
+        }
+    }
+    let orders: Vec<(String, f64)> = model
+        .orders
+        .iter()
+        .map(|o| (o.label.clone(), o.multiple * (model.rotor_speed(o.rotor, 1.0) * per).abs() / 60.0))
+        .collect();
+    let range = {
+        let s = (model.rotor_speed(model.reference, 1.0) * per).abs();
+        let [a, b] = model.spec.operating.speed_range_rpm;
+        [a / s, b / s]
+    };
+    let mut critical = Vec::new();
+    for (oi, (label, h)) in orders.iter().enumerate() {
+        let _ = oi;
+        for (bi, b) in branches.iter().enumerate() {
+            for k in 1..speeds_rpm.len() {
+                let (r0, r1) = (speeds_rpm[k - 1], speeds_rpm[k]);
+                let (f0, f1) = (b.frequencies_hz[k - 1], b.frequencies_hz[k]);
+                if !(f0.is_finite() && f1.is_finite()) {
+                    continue;
+                }
+                let (d0, d1) = (f0 - h * r0, f1 - h * r1);
+                if d0 == 0.0 || d0 * d1 < 0.0 {
+                    let t = if d0 == d1 { 0.0 } else { d0 / (d0 - d1) };
+                    let rpm = r0 + t * (r1 - r0);
+                    let whirl = if t < 0.5 { b.whirl[k - 1] } else { b.whirl[k] };
+                    critical.push(CriticalSpeed { order: label.clone(), rpm, mode: bi, frequency_hz: h * rpm, whirl, in_speed_range: rpm >= range[0] && rpm <= range[1] });
+                }
+            }
+        }
+    }
+    critical.sort_by(|a, b| a.rpm.total_cmp(&b.rpm));
+    Ok(Campbell { reference: model.frames[refi].name.clone(), speeds_rpm: speeds_rpm.to_vec(), modes: branches, critical_speeds: critical, orders, speed_range_rpm: range })
+}
+
+/// FRF kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FrfKind {
+    /// Displacement / force (m/N).
+    Receptance,
+    /// Velocity / force (m/s/N).
+    Mobility,
+    /// Acceleration / force (m/s^2/N).
+    Accelerance,
+}
+
+impl FrfKind {
+    /// Unit.
+    pub fn unit(&self) -> &'static str {
+        match self {
+            FrfKind::Receptance => "m/N",
+            FrfKind::Mobility => "m/(s N)",
+            FrfKind::Accelerance => "m/(s^2 N)",
+        }
+    }
+}
+
+/// FRF between two sensors (force at `input` along its direction, reading of `output`) by
+/// modal superposition on the basis, at reference speed `omega_ref` (rad/s).
+pub fn frf(model: &SystemModel, basis: &ModalBasis, input: &str, output: &str, freqs_hz: &[f64], omega_ref: f64, kind: FrfKind) -> anyhow::Result<Vec<c64>> {
+    let find = |s: &str| model.sensors.iter().find(|x| x.name == s).ok_or_else(|| {
+        let known: Vec<&str> = model.sensors.iter().map(|x| x.name.as_str()).collect();
+        anyhow::anyhow!("sensor '{s}' is not a sensor of the model (it has {known:?})")
+    });
+    let (si, so) = (find(input)?, find(output)?);
+    let m = basis.phi.ncols();
+    let proj = |row: &Vec<(usize, f64)>| -> Vec<f64> { (0..m).map(|j| row.iter().map(|&(d, c)| c * basis.phi[(d, j)]).sum()).collect() };
+    let (bi, bo) = (proj(&si.row), proj(&so.row));
+    let mut c = basis.c.clone();
+    for (r, g) in &basis.g {
+        c += g * faer::Scale(r * omega_ref);
+    }
+    let mut k = basis.k.clone();
+    for (r, kw) in &basis.kw {
+        k += kw * faer::Scale((r * omega_ref).powi(2));
+    }
+    let mut out = Vec::with_capacity(freqs_hz.len());
+    for &f in freqs_hz {
+        anyhow::ensure!(f.is_finite() && f >= 0.0, "FRF frequency {f} Hz must be >= 0");
+        let w = std::f64::consts::TAU * f;
+        let a = Mat::<c64>::from_fn(m, m, |i, j| c64::new(k[(i, j)] - if i == j { w * w } else { 0.0 }, w * c[(i, j)]));
+        let rhs = Mat::<c64>::from_fn(m, 1, |i, _| c64::new(bi[i], 0.0));
+        let lu = a.partial_piv_lu();
+        let x = faer::linalg::solvers::Solve::solve(&lu, rhs.as_ref());
+        let mut h: c64 = (0..m).map(|i| x[(i, 0)] * bo[i]).sum();
+        if !(h.re.is_finite() && h.im.is_finite()) {
+            h = c64::new(f64::NAN, f64::NAN);
+        }
+        let iw = c64::new(0.0, w);
+        out.push(match kind {
+            FrfKind::Receptance => h,
+            FrfKind::Mobility => h * iw,
+            FrfKind::Accelerance => h * iw * iw,
+        });
+    }
+    Ok(out)
+}

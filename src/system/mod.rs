@@ -1,0 +1,9 @@
+//! The assembled machine: the system model file, its resolution into placed superelements,
+//! rigid bodies and linearized connectors, and the linear analyses (modes at rest, Campbell
+//! diagrams, FRFs).
+
+pub mod linear;
+pub mod model;
+pub mod spec;
+
+pub use model::SystemModel;

@@ -1,0 +1,840 @@
+//! The resolved system: frames placed, parts reduced (through the cache), rigid bodies and
+//! connectors attached, all in system coordinates at the reference configuration (every spin
+//! angle zero). Every error names the entity and the field.
+
+use super::spec::{ConnectorCommon, FrameSpec, SystemFile, SystemLaw};
+use crate::connectors::{ConnectorSpec, Linearization, RelativeState};
+use crate::error::InputError;
+use crate::mesh::Mesh;
+use crate::reduction::coupling::CouplingKind;
+use crate::reduction::craig_bampton::Superelement;
+use nalgebra::{Matrix3, Matrix6, Vector3};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// A frame of the kinematic tree, resolved.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Name.
+    pub name: String,
+    /// Parent index (None = ground).
+    pub parent: Option<usize>,
+    /// Orientation: frame axes in system coordinates (columns).
+    pub rot: Matrix3<f64>,
+    /// Origin in system coordinates (m).
+    pub origin: Vector3<f64>,
+    /// Own spin axis (system coordinates), if the frame spins.
+    pub spin_axis: Option<Vector3<f64>>,
+    /// Speed ratio relative to the parent.
+    pub speed_ratio: f64,
+    /// Absolute angular velocity per unit base speed (system coordinates).
+    pub omega_per_base: Vector3<f64>,
+}
+
+/// A flexible part placed in the system.
+#[derive(Debug)]
+pub struct PartBody {
+    /// Name.
+    pub name: String,
+    /// Frame index.
+    pub frame: Option<usize>,
+    /// The superelement.
+    pub se: Superelement,
+    /// The mesh it was reduced from (for pictures and recovery).
+    pub mesh: Mesh,
+    /// Part axes in system coordinates.
+    pub rot: Matrix3<f64>,
+    /// Part origin in system coordinates.
+    pub origin: Vector3<f64>,
+    /// First system DOF.
+    pub offset: usize,
+    /// Rayleigh damping (alpha, beta).
+    pub rayleigh: Option<[f64; 2]>,
+    /// Modal damping ratio of the fixed-interface modes.
+    pub modal_damping: Option<f64>,
+    /// Cache outcome text ("hit", "built", "rebuilt").
+    pub cache: String,
+    /// Seconds spent reducing or loading.
+    pub time_s: f64,
+}
+
+impl PartBody {
+    /// System position of a point given in part coordinates.
+    pub fn to_system(&self, x: [f64; 3]) -> Vector3<f64> {
+        self.rot * Vector3::from(x) + self.origin
+    }
+}
+
+/// A rigid body placed in the system (6 DOFs at its centre: ux, uy, uz, rx, ry, rz).
+#[derive(Debug, Clone)]
+pub struct RigidBody {
+    /// Name.
+    pub name: String,
+    /// Frame index.
+    pub frame: Option<usize>,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Centre (system coordinates).
+    pub centre: Vector3<f64>,
+    /// Inertia about the centre, system axes.
+    pub inertia: Matrix3<f64>,
+    /// First system DOF.
+    pub offset: usize,
+}
+
+/// Which body a point belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BodyRef {
+    /// Ground.
+    Ground,
+    /// Part index.
+    Part(usize),
+    /// Rigid body index.
+    Rigid(usize),
+}
+
+/// A 6-DOF point of a body: the system DOFs of its node and the node position.
+#[derive(Debug, Clone, Copy)]
+pub struct Attachment {
+    /// Body.
+    pub body: BodyRef,
+    /// System DOFs (ux, uy, uz, rx, ry, rz), None for ground.
+    pub dofs: Option<[usize; 6]>,
+    /// Node position (system coordinates).
+    pub node: Vector3<f64>,
+}
+
+/// A linear(ized) connector as a small dense element on system DOFs.
+#[derive(Debug, Clone)]
+pub struct LinearElement {
+    /// Connector name.
+    pub name: String,
+    /// Law name.
+    pub law: String,
+    /// System DOFs.
+    pub dofs: Vec<usize>,
+    /// Stiffness on those DOFs.
+    pub k: faer::Mat<f64>,
+    /// Damping on those DOFs.
+    pub c: faer::Mat<f64>,
+    /// Location (system coordinates).
+    pub at: Vector3<f64>,
+}
+
+/// A sensor as a row over system DOFs.
+#[derive(Debug, Clone)]
+pub struct Sensor {
+    /// Name.
+    pub name: String,
+    /// (DOF, coefficient) pairs: reading = sum c u_dof.
+    pub row: Vec<(usize, f64)>,
+    /// Position (system coordinates).
+    pub at: Vector3<f64>,
+    /// Direction (unit).
+    pub direction: Vector3<f64>,
+    /// Relative to another body.
+    pub relative_to: Option<String>,
+}
+
+/// A point mass attached to a body.
+#[derive(Debug, Clone)]
+pub struct PointMass {
+    /// Name.
+    pub name: String,
+    /// Where it sits.
+    pub attach: Attachment,
+    /// Position.
+    pub at: Vector3<f64>,
+    /// Mass (kg).
+    pub mass: f64,
+}
+
+/// An excitation order line.
+#[derive(Debug, Clone)]
+pub struct Order {
+    /// Label ("1x shaft").
+    pub label: String,
+    /// Frame index of the rotor.
+    pub rotor: usize,
+    /// Multiple of its speed.
+    pub multiple: f64,
+}
+
+/// The resolved system.
+#[derive(Debug)]
+pub struct SystemModel {
+    /// Name.
+    pub name: String,
+    /// The file it came from.
+    pub file: PathBuf,
+    /// Parsed file.
+    pub spec: SystemFile,
+    /// Frames.
+    pub frames: Vec<Frame>,
+    /// Parts.
+    pub parts: Vec<PartBody>,
+    /// Rigid bodies.
+    pub rigid: Vec<RigidBody>,
+    /// Connectors.
+    pub connectors: Vec<LinearElement>,
+    /// Sensors.
+    pub sensors: Vec<Sensor>,
+    /// Point masses.
+    pub point_masses: Vec<PointMass>,
+    /// Reference rotor (frame index).
+    pub reference: usize,
+    /// Orders (1x of every rotor, then the file's).
+    pub orders: Vec<Order>,
+    /// Number of system DOFs.
+    pub ndof: usize,
+}
+
+fn err(file: &Path, msg: String) -> anyhow::Error {
+    InputError::in_file(file, msg).into()
+}
+
+fn unit(v: [f64; 3], file: &Path, what: &str) -> anyhow::Result<Vector3<f64>> {
+    let x = Vector3::from(v);
+    let n = x.norm();
+    if !(n.is_finite() && n > 0.0) {
+        return Err(err(file, format!("{what} must be a non-zero finite vector (got {v:?})")));
+    }
+    Ok(x / n)
+}
+
+fn finite3(v: [f64; 3], file: &Path, what: &str) -> anyhow::Result<Vector3<f64>> {
+    if !v.iter().all(|x| x.is_finite()) {
+        return Err(err(file, format!("{what} must be finite (got {v:?})")));
+    }
+    Ok(Vector3::from(v))
+}
+
+/// Skew matrix: skew(a) b = a x b.
+pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+}
+
+/// Orthonormal frame with z along `z` and x close to `xhint`.
+pub fn frame_from_axis(z: Vector3<f64>, xhint: Option<Vector3<f64>>) -> Matrix3<f64> {
+    let z = z.normalize();
+    let mut x = xhint.unwrap_or_else(|| if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() });
+    x -= z * z.dot(&x);
+    if x.norm() < 1e-9 {
+        x = if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        x -= z * z.dot(&x);
+    }
+    let x = x.normalize();
+    let y = z.cross(&x);
+    Matrix3::from_columns(&[x, y, z])
+}
+
+fn resolve_frames(specs: &[FrameSpec], file: &Path) -> anyhow::Result<Vec<Frame>> {
+    let mut index: HashMap<String, usize> = HashMap::new();
+    for (i, f) in specs.iter().enumerate() {
+        if f.name == "ground" {
+            return Err(err(file, "frame 'ground' is predefined; do not declare it".into()));
+        }
+        if index.insert(f.name.clone(), i).is_some() {
+            return Err(err(file, format!("frame '{}' is declared twice", f.name)));
+        }
+    }
+    let parent: Vec<Option<usize>> = specs
+        .iter()
+        .map(|f| {
+            if f.parent == "ground" {
+                Ok(None)
+            } else {
+                index.get(&f.parent).copied().map(Some).ok_or_else(|| err(file, format!("frame '{}': parent '{}' is not a frame", f.name, f.parent)))
+            }
+        })
+        .collect::<anyhow::Result<_>>()?;
+    // Topological order; a cycle never reaches ground.
+    let mut order = Vec::new();
+    let mut state = vec![0u8; specs.len()];
+    fn visit(i: usize, parent: &[Option<usize>], state: &mut [u8], order: &mut Vec<usize>, specs: &[FrameSpec], file: &Path) -> anyhow::Result<()> {
+        match state[i] {
+            2 => return Ok(()),
+            1 => return Err(err(file, format!("frame '{}': the kinematic tree is cyclic (it is its own ancestor)", specs[i].name))),
+            _ => {}
+        }
+        state[i] = 1;
+        if let Some(p) = parent[i] {
+            visit(p, parent, state, order, specs, file)?;
+        }
+        state[i] = 2;
+        order.push(i);
+        Ok(())
+    }
+    for i in 0..specs.len() {
+        visit(i, &parent, &mut state, &mut order, specs, file)?;
+    }
+    let mut frames: Vec<Option<Frame>> = vec![None; specs.len()];
+    for &i in &order {
+        let f = &specs[i];
+        let o = finite3(f.origin, file, &format!("frame '{}': origin", f.name))?;
+        let r = finite3(f.rotation, file, &format!("frame '{}': rotation", f.name))?;
+        let local = crate::connectors::rotation_from_vector(&r);
+        let (prot, porg, pomega) = match parent[i] {
+            None => (Matrix3::identity(), Vector3::zeros(), Vector3::zeros()),
+            Some(p) => {
+                let pf = frames[p].as_ref().ok_or_else(|| err(file, format!("frame '{}': parent not resolved", f.name)))?;
+                (pf.rot, pf.origin, pf.omega_per_base)
+            }
+        };
+        let rot = prot * local;
+        let origin = porg + prot * o;
+        let spin_axis = match f.spin_axis {
+            Some(a) => Some(rot * unit(a, file, &format!("frame '{}': spin_axis", f.name))?),
+            None => None,
+        };
+        if !f.speed_ratio.is_finite() {
+            return Err(err(file, format!("frame '{}': speed_ratio must be finite", f.name)));
+        }
+        let omega = pomega + spin_axis.map(|a| a * f.speed_ratio).unwrap_or_else(Vector3::zeros);
+        frames[i] = Some(Frame { name: f.name.clone(), parent: parent[i], rot, origin, spin_axis, speed_ratio: f.speed_ratio, omega_per_base: omega });
+    }
+    frames.into_iter().map(|f| f.ok_or_else(|| err(file, "frame not resolved".into()))).collect()
+}
+
+impl SystemModel {
+    /// Read, validate and resolve a system file; parts are reduced through the cache in
+    /// `cache_dir`. `variant` overrides the file's `operating.variant`.
+    pub fn load(path: &Path, cache_dir: &Path, variant: Option<&str>, progress: &dyn Fn(&str)) -> anyhow::Result<SystemModel> {
+        let text = std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+        Self::from_str(&text, path, cache_dir, variant, progress)
+    }
+
+    /// [`SystemModel::load`] from text; `path` names the file in errors and anchors relative paths.
+    pub fn from_str(text: &str, path: &Path, cache_dir: &Path, variant: Option<&str>, progress: &dyn Fn(&str)) -> anyhow::Result<SystemModel> {
+        let spec: SystemFile = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1)).unwrap_or(0);
+            let msg = e.message().to_string();
+            if line > 0 { anyhow::Error::from(InputError::at_line(path, line, msg)) } else { err(path, msg) }
+        })?;
+        if spec.units != "SI" {
+            return Err(err(path, format!("units = \"{}\": only \"SI\" is supported (m, kg, s, N, rad)", spec.units)));
+        }
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let frames = resolve_frames(&spec.frames, path)?;
+        let frame_index = |name: &str, who: &str| -> anyhow::Result<Option<usize>> {
+            if name == "ground" {
+                return Ok(None);
+            }
+            frames.iter().position(|f| f.name == name).map(Some).ok_or_else(|| err(path, format!("{who}: frame '{name}' is not a frame of the model")))
+        };
+        let [lo, hi] = spec.operating.speed_range_rpm;
+        if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo) {
+            return Err(err(path, format!("operating: speed_range_rpm [{lo}, {hi}] must satisfy 0 <= from < to")));
+        }
+        let reference = frame_index(&spec.operating.reference, "operating: reference")?
+            .ok_or_else(|| err(path, "operating: reference must be a spinning frame, not ground".into()))?;
+        if frames[reference].spin_axis.is_none() {
+            return Err(err(path, format!("operating: reference '{}' has no spin_axis", frames[reference].name)));
+        }
+        let variant = variant.map(str::to_string).unwrap_or_else(|| spec.operating.variant.clone());
+        let mut names: HashMap<String, BodyRef> = HashMap::new();
+        let mut ndof = 0usize;
+        // Parts.
+        let mut parts = Vec::new();
+        for (pi, p) in spec.parts.iter().enumerate() {
+            if p.name == "ground" || names.insert(p.name.clone(), BodyRef::Part(pi)).is_some() {
+                return Err(err(path, format!("part '{}': name is used twice (or is 'ground')", p.name)));
+            }
+            let frame = frame_index(&p.frame, &format!("part '{}': frame", p.name))?;
+            let recipe = dir.join(&p.recipe);
+            if !recipe.exists() {
+                return Err(err(path, format!("part '{}': recipe '{}' does not exist", p.name, recipe.display())));
+            }
+            if let Some([a, b]) = p.rayleigh {
+                if !(a.is_finite() && b.is_finite() && a >= 0.0 && b >= 0.0) {
+                    return Err(err(path, format!("part '{}': rayleigh [{a}, {b}] must be >= 0", p.name)));
+                }
+            }
+            if let Some(z) = p.modal_damping {
+                if !(z.is_finite() && (0.0..1.0).contains(&z)) {
+                    return Err(err(path, format!("part '{}': modal_damping {z} must lie in [0, 1)", p.name)));
+                }
+            }
+            let t0 = std::time::Instant::now();
+            progress(&format!("part '{}': reducing or loading from the cache", p.name));
+            let opts = crate::reduction::command::ReduceOptions { cache_dir: cache_dir.to_path_buf(), ..Default::default() };
+            let input = crate::reduction::command::resolve_input(&recipe, &opts).map_err(|e| e.context(format!("part '{}' of {}", p.name, path.display())))?;
+            let warn = |w: &str| eprintln!("warning: part '{}': {w}", p.name);
+            let stage = |s: &str| progress(&format!("part '{}': {s}", p.name));
+            let (se, outcome, _) = crate::reduction::cache::cached_reduce(cache_dir, &input.name, &input.mesh, &input.interfaces, &input.settings, &warn, &stage)
+                .map_err(|e| e.context(format!("reducing part '{}' ({})", p.name, recipe.display())))?;
+            let (prot, porg) = match frame {
+                None => (Matrix3::identity(), Vector3::zeros()),
+                Some(f) => (frames[f].rot, frames[f].origin),
+            };
+            let o = finite3(p.origin, path, &format!("part '{}': origin", p.name))?;
+            let r = finite3(p.rotation, path, &format!("part '{}': rotation", p.name))?;
+            let rot = prot * crate::connectors::rotation_from_vector(&r);
+            let origin = porg + prot * o;
+            let n = se.k.nrows;
+            parts.push(PartBody {
+                name: p.name.clone(),
+                frame,
+                se,
+                mesh: input.mesh,
+                rot,
+                origin,
+                offset: ndof,
+                rayleigh: p.rayleigh,
+                modal_damping: p.modal_damping,
+                cache: format!("{outcome:?}").to_lowercase(),
+                time_s: t0.elapsed().as_secs_f64(),
+            });
+            ndof += n;
+        }
+        // Rigid bodies.
+        let mut rigid = Vec::new();
+        for (ri, b) in spec.rigid_bodies.iter().enumerate() {
+            if b.name == "ground" || names.insert(b.name.clone(), BodyRef::Rigid(ri)).is_some() {
+                return Err(err(path, format!("rigid_body '{}': name is used twice (or is 'ground')", b.name)));
+            }
+            let frame = frame_index(&b.frame, &format!("rigid_body '{}': frame", b.name))?;
+            if !(b.mass.is_finite() && b.mass > 0.0) {
+                return Err(err(path, format!("rigid_body '{}': mass {} must be > 0 kg", b.name, b.mass)));
+            }
+            let [ixx, iyy, izz, ixy, ixz, iyz] = b.inertia;
+            let jl = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+            let ev = jl.symmetric_eigenvalues();
+            if !(b.inertia.iter().all(|v| v.is_finite()) && ev.iter().all(|&l| l >= 0.0)) {
+                return Err(err(path, format!("rigid_body '{}': inertia {:?} must be positive semi-definite (kg m^2)", b.name, b.inertia)));
+            }
+            let (prot, porg) = match frame {
+                None => (Matrix3::identity(), Vector3::zeros()),
+                Some(f) => (frames[f].rot, frames[f].origin),
+            };
+            let c = finite3(b.centre, path, &format!("rigid_body '{}': centre", b.name))?;
+            rigid.push(RigidBody { name: b.name.clone(), frame, mass: b.mass, centre: porg + prot * c, inertia: prot * jl * prot.transpose(), offset: ndof });
+            ndof += 6;
+        }
+        let mut model = SystemModel {
+            name: spec.name.clone(),
+            file: path.to_path_buf(),
+            spec: spec.clone(),
+            frames,
+            parts,
+            rigid,
+            connectors: Vec::new(),
+            sensors: Vec::new(),
+            point_masses: Vec::new(),
+            reference,
+            orders: Vec::new(),
+            ndof,
+        };
+        for t in &spec.connectors {
+            if let Some(c) = model.build_connector(t, &names, &variant)? {
+                model.connectors.push(c);
+            }
+        }
+        {
+            let mut seen = std::collections::HashSet::new();
+            for t in &spec.connectors {
+                if let Some(n) = t.get("name").and_then(|v| v.as_str()) {
+                    if !seen.insert(n.to_string()) {
+                        return Err(err(path, format!("connector '{n}' is declared twice")));
+                    }
+                }
+            }
+        }
+        for s in &spec.sensors {
+            let who = format!("sensor '{}'", s.name);
+            let at_opt = match s.at {
+                Some(a) => Some(finite3(a, path, &format!("{who}: at"))?),
+                None => None,
+            };
+            let a = model.attachment(&s.point, &names, &who, "point")?;
+            let at = at_opt.unwrap_or(a.node);
+            let d = unit(s.direction, path, &format!("{who}: direction"))?;
+            let mut row = point_row(&a, at, d, 1.0);
+            if let Some(rel) = &s.relative_to {
+                let b = model.attachment(rel, &names, &who, "relative_to")?;
+                row.extend(point_row(&b, at, d, -1.0));
+            }
+            model.sensors.push(Sensor { name: s.name.clone(), row, at, direction: d, relative_to: s.relative_to.clone() });
+        }
+        for m in &spec.imbalances {
+            let who = format!("imbalance '{}'", m.name);
+            if !(m.mass.is_finite() && m.mass >= 0.0) {
+                return Err(err(path, format!("{who}: mass {} must be >= 0 kg", m.mass)));
+            }
+            let a = model.attachment(&m.body, &names, &who, "body")?;
+            if a.body == BodyRef::Ground {
+                return Err(err(path, format!("{who}: body must not be ground")));
+            }
+            let at = finite3(m.at, path, &format!("{who}: at"))?;
+            model.point_masses.push(PointMass { name: m.name.clone(), attach: a, at, mass: m.mass });
+        }
+        for (i, f) in model.frames.iter().enumerate() {
+            if f.spin_axis.is_some() {
+                model.orders.push(Order { label: format!("1x {}", f.name), rotor: i, multiple: 1.0 });
+            }
+        }
+        for o in &spec.orders {
+            let r = model.frames.iter().position(|f| f.name == o.rotor).ok_or_else(|| err(path, format!("order '{}': rotor '{}' is not a frame", o.name, o.rotor)))?;
+            if model.frames[r].spin_axis.is_none() {
+                return Err(err(path, format!("order '{}': frame '{}' does not spin", o.name, o.rotor)));
+            }
+            if !(o.multiple.is_finite() && o.multiple > 0.0) {
+                return Err(err(path, format!("order '{}': multiple must be > 0", o.name)));
+            }
+            model.orders.push(Order { label: o.name.clone(), rotor: r, multiple: o.multiple });
+        }
+        Ok(model)
+    }
+
+    fn file_err(&self, msg: String) -> anyhow::Error {
+        err(&self.file, msg)
+    }
+
+    /// The 6-DOF attachment named `s`: "ground", a rigid body, or "part.interface".
+    pub fn attachment(&self, s: &str, names: &HashMap<String, BodyRef>, who: &str, field: &str) -> anyhow::Result<Attachment> {
+        if s == "ground" {
+            return Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() });
+        }
+        let (body, itf) = match s.split_once('.') {
+            Some((b, i)) => (b, Some(i)),
+            None => (s, None),
+        };
+        match names.get(body) {
+            None => Err(self.file_err(format!("{who}: {field} '{s}' refers to unknown body '{body}'"))),
+            Some(BodyRef::Rigid(r)) => {
+                if itf.is_some() {
+                    return Err(self.file_err(format!("{who}: {field} '{s}': rigid body '{body}' has no interfaces")));
+                }
+                let rb = &self.rigid[*r];
+                let o = rb.offset;
+                Ok(Attachment { body: BodyRef::Rigid(*r), dofs: Some([o, o + 1, o + 2, o + 3, o + 4, o + 5]), node: rb.centre })
+            }
+            Some(BodyRef::Part(p)) => {
+                let part = &self.parts[*p];
+                let Some(iname) = itf else {
+                    return Err(self.file_err(format!("{who}: {field} '{s}': name an interface of part '{body}' as '{body}.INTERFACE'")));
+                };
+                let i = part.se.interfaces.iter().find(|i| i.name.eq_ignore_ascii_case(iname)).ok_or_else(|| {
+                    let known: Vec<&str> = part.se.interfaces.iter().map(|i| i.name.as_str()).collect();
+                    self.file_err(format!("{who}: {field} refers to unknown interface '{iname}' of part '{body}' (it has {known:?})"))
+                })?;
+                if i.kind == CouplingKind::Nodes {
+                    return Err(self.file_err(format!("{who}: {field} '{s}' is a `nodes` interface; only `surface_tie` connects those")));
+                }
+                let o = part.offset;
+                let d = &i.dofs;
+                Ok(Attachment { body: BodyRef::Part(*p), dofs: Some([o + d[0], o + d[1], o + d[2], o + d[3], o + d[4], o + d[5]]), node: part.to_system(i.reference_point) })
+            }
+            Some(BodyRef::Ground) => Err(self.file_err(format!("{who}: {field} '{s}' is ground"))),
+        }
+    }
+
+    /// The spinning frame a body is (transitively) fixed to, and its absolute angular
+    /// velocity per unit base speed.
+    pub fn body_omega(&self, body: BodyRef) -> Vector3<f64> {
+        let f = match body {
+            BodyRef::Ground => None,
+            BodyRef::Part(p) => self.parts[p].frame,
+            BodyRef::Rigid(r) => self.rigid[r].frame,
+        };
+        f.map(|f| self.frames[f].omega_per_base).unwrap_or_else(Vector3::zeros)
+    }
+
+    /// Reference rotor's spin speed per unit base speed.
+    pub fn reference_ratio(&self) -> f64 {
+        let f = &self.frames[self.reference];
+        f.spin_axis.map(|a| f.omega_per_base.dot(&a)).unwrap_or(1.0)
+    }
+
+    /// Spin speed (rad/s) of rotor frame `i` about its own axis at reference speed `omega_ref`.
+    pub fn rotor_speed(&self, i: usize, omega_ref: f64) -> f64 {
+        let f = &self.frames[i];
+        let r = self.reference_ratio();
+        match f.spin_axis {
+            Some(a) if r != 0.0 => f.omega_per_base.dot(&a) / r * omega_ref,
+            _ => 0.0,
+        }
+    }
+
+    fn build_connector(&self, t: &toml::Table, names: &HashMap<String, BodyRef>, variant: &str) -> anyhow::Result<Option<LinearElement>> {
+        const COMMON: [&str; 14] = ["name", "a", "b", "at", "axis", "x_axis", "variants", "linearize", "amplitude", "working_du", "working_dtheta", "preload", "b_more", "law"];
+        let name = t.get("name").and_then(|v| v.as_str()).unwrap_or("?").to_string();
+        let who = format!("connector '{name}'");
+        let mut common_t = toml::Table::new();
+        let mut law_t = toml::Table::new();
+        for (k, v) in t {
+            if COMMON.contains(&k.as_str()) && k != "law" {
+                common_t.insert(k.clone(), v.clone());
+            } else {
+                law_t.insert(k.clone(), v.clone());
+            }
+        }
+        let common: ConnectorCommon = common_t.try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
+        if !common.variants.is_empty() && !common.variants.iter().any(|v| v == variant) {
+            return Ok(None);
+        }
+        let law = law_t.get("law").and_then(|v| v.as_str()).ok_or_else(|| self.file_err(format!("{who}: missing field `law`")))?.to_string();
+        let a = self.attachment(&common.a, names, &who, "a").or_else(|e| if law == "surface_tie" { Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() }) } else { Err(e) })?;
+        let b = self.attachment(&common.b, names, &who, "b").or_else(|e| if law == "surface_tie" { Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() }) } else { Err(e) })?;
+        if law == "surface_tie" {
+            return self.surface_tie(&common, &law_t, names, &who).map(Some);
+        }
+        if common.a == common.b {
+            return Err(self.file_err(format!("{who}: a and b are the same point '{}'", common.a)));
+        }
+        let at = match common.at {
+            Some(x) => finite3(x, &self.file, &format!("{who}: at"))?,
+            None => if b.body != BodyRef::Ground { b.node } else { a.node },
+        };
+        let axis = match common.axis {
+            Some(x) => unit(x, &self.file, &format!("{who}: axis"))?,
+            None => {
+                let fr = match b.body {
+                    BodyRef::Part(p) => self.parts[p].frame,
+                    BodyRef::Rigid(r) => self.rigid[r].frame,
+                    BodyRef::Ground => None,
+                };
+                // The nearest spinning frame up the tree.
+                let mut f = fr;
+                let mut ax = None;
+                while let Some(i) = f {
+                    if let Some(s) = self.frames[i].spin_axis {
+                        ax = Some(s);
+                        break;
+                    }
+                    f = self.frames[i].parent;
+                }
+                ax.unwrap_or_else(Vector3::z)
+            }
+        };
+        let xh = match common.x_axis {
+            Some(x) => Some(unit(x, &self.file, &format!("{who}: x_axis"))?),
+            None => None,
+        };
+        let rc = frame_from_axis(axis, xh);
+        let (k6, c6) = match law.as_str() {
+            "linear" | "tie" => {
+                let sl: SystemLaw = law_t.clone().try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
+                match sl {
+                    SystemLaw::Linear { stiffness, damping } => {
+                        for (i, v) in stiffness.iter().enumerate() {
+                            if !(v.is_finite() && *v >= 0.0) {
+                                return Err(self.file_err(format!("{who}: stiffness[{i}] = {v} must be >= 0 (N/m, N m/rad)")));
+                            }
+                        }
+                        for (i, v) in damping.iter().enumerate() {
+                            if !(v.is_finite() && *v >= 0.0) {
+                                return Err(self.file_err(format!("{who}: damping[{i}] = {v} must be >= 0")));
+                            }
+                        }
+                        (Matrix6::from_diagonal(&nalgebra::Vector6::from(stiffness)), Matrix6::from_diagonal(&nalgebra::Vector6::from(damping)))
+                    }
+                    SystemLaw::Tie { stiffness } => {
+                        if !(stiffness.is_finite() && stiffness > 0.0) {
+                            return Err(self.file_err(format!("{who}: stiffness {stiffness} must be > 0 N/m")));
+                        }
+                        let kr = stiffness * 1e-4;
+                        (Matrix6::from_diagonal(&nalgebra::Vector6::new(stiffness, stiffness, stiffness, kr, kr, kr)), Matrix6::zeros())
+                    }
+                    SystemLaw::SurfaceTie { .. } => unreachable!("handled above"),
+                }
+            }
+            _ => {
+                let cs: ConnectorSpec = law_t.clone().try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
+                let conn = cs.build(&name).map_err(|e| self.file_err(e))?;
+                let mode = match common.linearize.as_deref() {
+                    None | Some("tangent") => Linearization::Tangent,
+                    Some("secant") => Linearization::Secant {
+                        amplitude: common.amplitude.ok_or_else(|| self.file_err(format!("{who}: linearize = \"secant\" needs `amplitude` (m)")))?,
+                    },
+                    Some(o) => return Err(self.file_err(format!("{who}: linearize = \"{o}\": use \"tangent\" or \"secant\""))),
+                };
+                let mut at_state = RelativeState::at(Vector3::from(common.working_du.unwrap_or([0.0; 3])), Vector3::from(common.working_dtheta.unwrap_or([0.0; 3])));
+                if let Some(p) = common.preload {
+                    at_state.du = solve_preload(conn.as_ref(), Vector3::from(p), at_state.du).map_err(|e| self.file_err(format!("{who}: preload {p:?} N: {e}")))?;
+                }
+                let (k, c) = match &cs {
+                    ConnectorSpec::Drive(p) => {
+                        // Linearized, the commanded end is still: a torsional spring to it.
+                        let mut k = Matrix6::zeros();
+                        let mut c = Matrix6::zeros();
+                        k[(5, 5)] = p.k_torsion;
+                        c[(5, 5)] = p.c_torsion;
+                        (k, c)
+                    }
+                    ConnectorSpec::Contact(_) => return Err(self.file_err(format!("{who}: law 'contact' acts on single nodes; for linear analyses use law = \"surface_tie\""))),
+                    _ => conn.linearize(&at_state, mode),
+                };
+                if let ConnectorSpec::Belt(p) = &cs {
+                    // Torsional coupling of the disks (spin about the connector z axis).
+                    let bt = crate::connectors::linear::Belt::new(&name, *p).map_err(|e| self.file_err(e))?;
+                    let tor = bt.torsion(0.0, 0.0, 0.0, 0.0);
+                    let mut el = self.element(&name, &law, &a, &b, at, &rc, &k, &Matrix6::zeros());
+                    // Torque on A = k_aa th_a + k_ab th_b: stiffness = -tangent.
+                    let ia = a.dofs.map(|d| d[3..6].to_vec());
+                    let ib = b.dofs.map(|d| d[3..6].to_vec());
+                    let z = rc.column(2).into_owned();
+                    let pos = |dof: usize| el.dofs.iter().position(|&x| x == dof);
+                    for (sa, da) in [(0usize, &ia), (1, &ib)] {
+                        for (sb, db) in [(0usize, &ia), (1, &ib)] {
+                            if let (Some(da), Some(db)) = (da, db) {
+                                for i in 0..3 {
+                                    for j in 0..3 {
+                                        if let (Some(pi), Some(pj)) = (pos(da[i]), pos(db[j])) {
+                                            el.k[(pi, pj)] += -tor.k[(sa, sb)] * z[i] * z[j];
+                                            el.c[(pi, pj)] += -tor.c[(sa, sb)] * z[i] * z[j];
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    return Ok(Some(el));
+                }
+                (k, c)
+            }
+        };
+        for i in 0..6 {
+            if k6[(i, i)] < -1e-9 * k6.abs().max() {
+                return Err(self.file_err(format!("{who}: linearized stiffness has a negative diagonal entry {} at DOF {i}", k6[(i, i)])));
+            }
+        }
+        Ok(Some(self.element(&name, &law, &a, &b, at, &rc, &k6, &c6)))
+    }
+
+    /// Element of a 6x6 law between two attachments at `at`, law frame `rc`.
+    fn element(&self, name: &str, law: &str, a: &Attachment, b: &Attachment, at: Vector3<f64>, rc: &Matrix3<f64>, k: &Matrix6<f64>, c: &Matrix6<f64>) -> LinearElement {
+        // d = Rc^T [u_b(at) - u_a(at)] (6), u(at) = E u_node.
+        let mut dofs = Vec::new();
+        let mut cols: Vec<[f64; 6]> = Vec::new();
+        for (att, sign) in [(a, -1.0), (b, 1.0)] {
+            if let Some(d) = att.dofs {
+                let r = at - att.node;
+                let mut e = Matrix6::<f64>::identity();
+                let sk = -skew(&r);
+                for i in 0..3 {
+                    for j in 0..3 {
+                        e[(i, 3 + j)] = sk[(i, j)];
+                    }
+                }
+                let mut rt = Matrix6::<f64>::zeros();
+                for i in 0..3 {
+                    for j in 0..3 {
+                        rt[(i, j)] = rc[(j, i)];
+                        rt[(3 + i, 3 + j)] = rc[(j, i)];
+                    }
+                }
+                let l = rt * e * sign;
+                for j in 0..6 {
+                    dofs.push(d[j]);
+                    cols.push([l[(0, j)], l[(1, j)], l[(2, j)], l[(3, j)], l[(4, j)], l[(5, j)]]);
+                }
+            }
+        }
+        let n = dofs.len();
+        let lm = faer::Mat::from_fn(6, n, |i, j| cols[j][i]);
+        let km = faer::Mat::from_fn(6, 6, |i, j| k[(i, j)]);
+        let cm = faer::Mat::from_fn(6, 6, |i, j| c[(i, j)]);
+        let kk = lm.transpose() * &km * &lm;
+        let cc = lm.transpose() * &cm * &lm;
+        LinearElement { name: name.into(), law: law.into(), dofs, k: kk, c: cc, at }
+    }
+
+    fn surface_tie(&self, common: &ConnectorCommon, law_t: &toml::Table, names: &HashMap<String, BodyRef>, who: &str) -> anyhow::Result<LinearElement> {
+        let sl: SystemLaw = law_t.clone().try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
+        let SystemLaw::SurfaceTie { stiffness, max_distance } = sl else { unreachable!("law is surface_tie") };
+        if !(stiffness.is_finite() && stiffness > 0.0) {
+            return Err(self.file_err(format!("{who}: stiffness {stiffness} must be > 0 N/m")));
+        }
+        if !(max_distance.is_finite() && max_distance > 0.0) {
+            return Err(self.file_err(format!("{who}: max_distance {max_distance} must be > 0 m")));
+        }
+        let nodes_of = |s: &str, field: &str| -> anyhow::Result<Vec<(Vector3<f64>, [usize; 3])>> {
+            let (body, iname) = s.split_once('.').ok_or_else(|| self.file_err(format!("{who}: {field} '{s}' must be 'part.interface'")))?;
+            let Some(BodyRef::Part(p)) = names.get(body) else {
+                return Err(self.file_err(format!("{who}: {field} '{s}' refers to unknown part '{body}'")));
+            };
+            let part = &self.parts[*p];
+            let i = part.se.interfaces.iter().find(|i| i.name.eq_ignore_ascii_case(iname)).ok_or_else(|| self.file_err(format!("{who}: {field} refers to unknown interface '{iname}' of part '{body}'")))?;
+            if i.kind != CouplingKind::Nodes {
+                return Err(self.file_err(format!("{who}: {field} '{s}' must be a `nodes` interface")));
+            }
+            Ok(i.nodes.iter().enumerate().map(|(k, &n)| {
+                let o = part.offset;
+                (part.to_system(part.mesh.coords[n]), [o + i.dofs[3 * k], o + i.dofs[3 * k + 1], o + i.dofs[3 * k + 2]])
+            }).collect())
+        };
+        let a = nodes_of(&common.a, "a")?;
+        let mut b = nodes_of(&common.b, "b")?;
+        for s in &common.b_more {
+            b.extend(nodes_of(s, "b_more")?);
+        }
+        // Each node of a tied to its nearest node of b (the part's own DOFs rotate with it, so
+        // the spring is isotropic in system axes).
+        let mut idx: HashMap<usize, usize> = HashMap::new();
+        let mut dofs = Vec::new();
+        let mut pairs = Vec::new();
+        for (xa, da) in &a {
+            let best = b.iter().map(|(xb, db)| ((xb - xa).norm(), db)).min_by(|x, y| x.0.total_cmp(&y.0));
+            if let Some((d, db)) = best {
+                if d <= max_distance {
+                    for k in 0..3 {
+                        for &dof in [da[k], db[k]].iter() {
+                            let next = idx.len();
+                            idx.entry(dof).or_insert_with(|| {
+                                dofs.push(dof);
+                                next
+                            });
+                        }
+                        pairs.push((idx[&da[k]], idx[&db[k]]));
+                    }
+                }
+            }
+        }
+        if pairs.is_empty() {
+            return Err(self.file_err(format!("{who}: no node of '{}' lies within max_distance {max_distance} m of '{}'", common.a, common.b)));
+        }
+        let n = dofs.len();
+        let mut k = faer::Mat::<f64>::zeros(n, n);
+        for (i, j) in pairs {
+            k[(i, i)] += stiffness;
+            k[(j, j)] += stiffness;
+            k[(i, j)] -= stiffness;
+            k[(j, i)] -= stiffness;
+        }
+        let at = a.iter().map(|p| p.0).sum::<Vector3<f64>>() / a.len() as f64;
+        Ok(LinearElement { name: common.name.clone(), law: "surface_tie".into(), dofs, k, c: faer::Mat::zeros(n, n), at })
+    }
+}
+
+/// Working point of a connector under a static preload on body A: Newton on du.
+fn solve_preload(conn: &dyn crate::connectors::Connector, target: Vector3<f64>, du0: Vector3<f64>) -> Result<Vector3<f64>, String> {
+    let mut du = du0;
+    for _ in 0..100 {
+        let out = conn.evaluate(&RelativeState::at(du, Vector3::zeros()));
+        let r = out.force - target;
+        if r.norm() <= 1e-9 * target.norm().max(1.0) {
+            return Ok(du);
+        }
+        let kt = out.k.fixed_view::<3, 3>(0, 0).into_owned();
+        let step = kt.lu().solve(&r).ok_or("tangent is singular at the working point")?;
+        // Limit the step (clearance regions are soft).
+        let s = step.norm();
+        du -= if s > 1e-4 { step * (1e-4 / s) } else { step };
+    }
+    Err("no working point found in 100 Newton steps".into())
+}
+
+/// Row of a point reading d . u(at) on an attachment, scaled by `sign`.
+fn point_row(a: &Attachment, at: Vector3<f64>, d: Vector3<f64>, sign: f64) -> Vec<(usize, f64)> {
+    let Some(dofs) = a.dofs else { return Vec::new() };
+    // u(at) = u + theta x r = u - r x theta
+    let r = at - a.node;
+    let rot = -skew(&r).transpose() * d; // d . (-skew(r) theta) = (-skew(r)^T d) . theta
+    let mut out = Vec::with_capacity(6);
+    for i in 0..3 {
+        out.push((dofs[i], sign * d[i]));
+        out.push((dofs[3 + i], sign * rot[i]));
+    }
+    out
+}

@@ -3,6 +3,8 @@
 //! Every plot is drawn to a temporary file beside the target and renamed when complete,
 //! so a failed plot never leaves a half-written PNG.
 
+pub mod campbell;
+pub mod mac_matrix;
 pub mod mode_shape;
 pub mod signal_plots;
 

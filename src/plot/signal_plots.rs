@@ -12,7 +12,7 @@ use super::{render_png, FONT};
 const SIZE: (u32, u32) = (1200, 800);
 
 /// Distinct line colours for series.
-fn palette(i: usize) -> RGBColor {
+pub(crate) fn palette(i: usize) -> RGBColor {
     const C: [RGBColor; 8] = [
         RGBColor(31, 119, 180),
         RGBColor(214, 39, 40),
@@ -45,7 +45,7 @@ pub fn colormap(t: f64) -> RGBColor {
 }
 
 /// Compact tick label: scientific notation for very small or large magnitudes.
-fn tick(v: &f64) -> String {
+pub(crate) fn tick(v: &f64) -> String {
     let a = v.abs();
     if a != 0.0 && !(1e-3..1e5).contains(&a) {
         format!("{v:.1e}")
@@ -56,7 +56,7 @@ fn tick(v: &f64) -> String {
     }
 }
 
-fn finite_range(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+pub(crate) fn finite_range(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in vals.filter(|v| v.is_finite()) {
         lo = lo.min(v);

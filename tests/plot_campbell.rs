@@ -2,7 +2,8 @@
 //! and bad input is an error rather than a panic.
 
 use rotorcms::plot::campbell::{
-    campbell_rgb, plot_campbell, CampbellBranch, CampbellData, CriticalMark, OrderLine, Whirl, CAMPBELL_SIZE,
+    campbell_rgb, plot_campbell, CampbellBranch, CampbellData, CriticalMark, OrderLine, Whirl, BAND_COLOR,
+    CAMPBELL_SIZE,
 };
 use rotorcms::plot::mac_matrix::plot_mac_matrix;
 use std::path::PathBuf;
@@ -41,7 +42,7 @@ fn sample(range: (f64, f64)) -> CampbellData {
     let n_bw = f0 / (1.0 / 60.0 + a);
     CampbellData {
         title: "Campbell diagram (test rotor)".into(),
-        speeds_rpm: speeds,
+        speeds_rpm: speeds.clone(),
         branches: vec![
             CampbellBranch { label: "1st bending BW".into(), frequencies_hz: bw, whirl: vec![Whirl::Backward; n], damping_ratio: damp(0.01) },
             CampbellBranch { label: "1st bending FW".into(), frequencies_hz: fw, whirl: vec![Whirl::Forward; n], damping_ratio: damp(0.03) },
@@ -62,13 +63,16 @@ fn sample(range: (f64, f64)) -> CampbellData {
 }
 
 fn is_band(p: &[u8]) -> bool {
-    p == [222, 222, 222]
+    p == [BAND_COLOR.0, BAND_COLOR.1, BAND_COLOR.2]
 }
 
-/// Columns containing the operating-range shading in an RGB buffer.
+/// Columns of an RGB buffer that are mostly operating-range shading (over the middle rows,
+/// so the legend and text do not count).
 fn band_columns(buf: &[u8]) -> usize {
     let (w, h) = (CAMPBELL_SIZE.0 as usize, CAMPBELL_SIZE.1 as usize);
-    (0..w).filter(|&x| (0..h).any(|y| is_band(&buf[3 * (y * w + x)..3 * (y * w + x) + 3]))).count()
+    let rows = h / 4..h * 3 / 4;
+    let need = rows.len() / 2;
+    (0..w).filter(|&x| rows.clone().filter(|&y| is_band(&buf[3 * (y * w + x)..3 * (y * w + x) + 3])).count() > need).count()
 }
 
 #[test]

@@ -191,10 +191,43 @@ fn triangle(r: i32, up: bool) -> Vec<(i32, i32)> {
     vec![(0, -s * r), (-r, s * (r * 7 / 10)), (r, s * (r * 7 / 10))]
 }
 
+/// The plot corner whose quarter-size box holds the fewest drawn points, for the legend.
+fn legend_corner(data: &CampbellData, l: &Layout) -> SeriesLabelPosition {
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for br in &data.branches {
+        pts.extend(data.speeds_rpm.iter().copied().zip(br.frequencies_hz.iter().copied()).filter(|p| p.1.is_finite()));
+    }
+    pts.extend(data.critical.iter().map(|c| (c.rpm, c.frequency_hz)));
+    for o in &data.orders {
+        if let Some([p, q]) = clip_segment((l.x0, o.hz_per_rpm * l.x0), (l.x1, o.hz_per_rpm * l.x1), l.y1) {
+            pts.extend((0..=40).map(|i| {
+                let t = i as f64 / 40.0;
+                (p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1))
+            }));
+        }
+    }
+    let norm: Vec<(f64, f64)> = pts.iter().map(|p| ((p.0 - l.x0) / (l.x1 - l.x0), p.1 / l.y1)).collect();
+    let count = |left: bool, top: bool| {
+        norm.iter()
+            .filter(|(u, v)| (if left { *u < 0.27 } else { *u > 0.73 }) && (if top { *v > 0.73 } else { *v < 0.27 }))
+            .count()
+    };
+    // Preference order on ties: upper left, upper right, lower right, lower left.
+    let cands = [
+        (count(true, true), SeriesLabelPosition::UpperLeft),
+        (count(false, true), SeriesLabelPosition::UpperRight),
+        (count(false, false), SeriesLabelPosition::LowerRight),
+        (count(true, false), SeriesLabelPosition::LowerLeft),
+    ];
+    let best = cands.iter().map(|c| c.0).min().unwrap_or(0);
+    cands.into_iter().find(|c| c.0 == best).map(|c| c.1).unwrap_or(SeriesLabelPosition::UpperLeft)
+}
+
 const MARK_R: i32 = 8;
 const GREY_LINE: RGBColor = RGBColor(150, 150, 150);
 const NO_DAMPING: RGBColor = RGBColor(190, 190, 190);
-const BAND: RGBColor = RGBColor(222, 222, 222);
+// Slightly blue-tinted so anti-aliased black text never produces the same colour.
+pub const BAND_COLOR: RGBColor = RGBColor(222, 224, 232);
 const CRIT: RGBColor = RGBColor(200, 20, 20);
 
 fn draw(root: &DrawingArea<BitMapBackend, Shift>, data: &CampbellData, l: &Layout) -> anyhow::Result<()> {
@@ -220,9 +253,9 @@ fn draw(root: &DrawingArea<BitMapBackend, Shift>, data: &CampbellData, l: &Layou
     if let Some((a, b)) = data.speed_range_rpm {
         let (a, b) = (a.min(b).max(l.x0), a.max(b).min(l.x1));
         if b > a {
-            ch.draw_series(std::iter::once(Rectangle::new([(a, 0.0), (b, l.y1)], BAND.filled())))?
+            ch.draw_series(std::iter::once(Rectangle::new([(a, 0.0), (b, l.y1)], BAND_COLOR.filled())))?
                 .label("operating speed range")
-                .legend(|(x, y)| Rectangle::new([(x, y - 7), (x + 20, y + 7)], BAND.filled()));
+                .legend(|(x, y)| Rectangle::new([(x, y - 7), (x + 20, y + 7)], BAND_COLOR.filled()));
         }
     }
 
@@ -338,7 +371,7 @@ fn draw(root: &DrawingArea<BitMapBackend, Shift>, data: &CampbellData, l: &Layou
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
         .label_font((FONT, 20))
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(legend_corner(data, l))
         .draw()?;
 
     // Colour bar for the damping ratio.

@@ -30,9 +30,9 @@ fn bad(msg: String) -> anyhow::Error {
     InputError::Entity(format!("MAC matrix plot: {msg}")).into()
 }
 
-/// Rough pixel width of `s` at font size `px` (DejaVu Sans averages ~0.6 em per character).
+/// Rough pixel width of `s` at font size `px` (DejaVu Sans averages ~0.5 em per character).
 fn text_px(s: &str, px: u32) -> u32 {
-    (s.chars().count() as f64 * 0.6 * px as f64).ceil() as u32
+    (s.chars().count() as f64 * 0.5 * px as f64).ceil() as u32
 }
 
 /// Draw the MAC matrix `mac[row][col]` to the PNG `path`. Rows are labelled with `row_labels`
@@ -69,18 +69,29 @@ pub fn plot_mac_matrix(
     let col_w = col_labels.iter().map(|s| text_px(s, label_px)).max().unwrap_or(0).clamp(10, 320);
     // Column labels wider than a cell are written vertically.
     let rotate = col_w + 6 > cell;
-    let bottom = if rotate { col_w + 16 } else { label_px + 16 } + 40;
-    let left = row_w + 16 + 40;
-    let (caption, margin, bar_w) = (50u32, 20u32, 150u32);
-    let width = (margin + left + nc as u32 * cell + bar_w + margin).max(600);
-    let height = (caption + margin + nr as u32 * cell + bottom + margin).max(400);
+    let bottom = if rotate { col_w + 16 } else { label_px + 16 } + 34;
+    let mut left = row_w + 16 + 40;
+    let (mut caption, margin, bar_w) = (50u32, 20u32, 150u32);
+    // Exact sizes (title area split off by hand) keep the cells square; small matrices get
+    // extra room on the left and at the title instead of stretched cells.
+    let width_min = 2 * margin + left + nc as u32 * cell + bar_w;
+    left += 600u32.saturating_sub(width_min);
+    let height_min = caption + 2 * margin + nr as u32 * cell + bottom;
+    caption += 400u32.saturating_sub(height_min);
+    let width = 2 * margin + left + nc as u32 * cell + bar_w;
+    let height = caption + 2 * margin + nr as u32 * cell + bottom;
     let show_values = nr <= MAC_VALUES_MAX && nc <= MAC_VALUES_MAX;
     let value_px = ((cell as f64 / 3.4) as u32).clamp(9, 20);
 
     render_png(path, (width, height), |root| {
         let (main, bar) = root.split_horizontally(width - bar_w);
+        let (head, main) = main.split_vertically(caption);
+        head.draw(&Text::new(
+            title.to_string(),
+            ((margin + left) as i32, (caption / 2) as i32 + 5),
+            TextStyle::from((FONT, 28).into_font()).pos(Pos::new(HPos::Left, VPos::Center)),
+        ))?;
         let mut ch = ChartBuilder::on(&main)
-            .caption(title, (FONT, 28))
             .margin(margin)
             .x_label_area_size(bottom)
             .y_label_area_size(left)

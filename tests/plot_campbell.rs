@@ -144,11 +144,14 @@ fn campbell_zero_speed_nan_and_fmax_are_fine() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
+/// A way to spoil valid Campbell data.
+type Mutation = Box<dyn Fn(&mut CampbellData)>;
+
 #[test]
 fn campbell_bad_input_is_error() {
     let d = out_dir("bad");
     let p = d.join("bad.png");
-    let cases: Vec<(&str, Box<dyn Fn(&mut CampbellData)>)> = vec![
+    let cases: Vec<(&str, Mutation)> = vec![
         ("no speeds", Box::new(|s| s.speeds_rpm.clear())),
         ("no branches", Box::new(|s| s.branches.clear())),
         ("ragged", Box::new(|s| { s.branches[1].frequencies_hz.pop(); })),
@@ -196,6 +199,9 @@ fn mac_png_small_and_large() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
+/// Name, matrix, row labels, column labels.
+type MacCase = (&'static str, Vec<Vec<f64>>, Vec<String>, Vec<String>);
+
 #[test]
 fn mac_bad_input_is_error() {
     let d = out_dir("macbad");
@@ -203,7 +209,7 @@ fn mac_bad_input_is_error() {
     let l3 = labels("m", 3);
     let mut ragged = mac(3, 3);
     ragged[1].pop();
-    let cases: Vec<(&str, Vec<Vec<f64>>, Vec<String>, Vec<String>)> = vec![
+    let cases: Vec<MacCase> = vec![
         ("empty", vec![], vec![], vec![]),
         ("empty rows", vec![vec![], vec![]], labels("m", 2), vec![]),
         ("ragged", ragged, l3.clone(), l3.clone()),

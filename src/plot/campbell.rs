@@ -133,10 +133,10 @@ fn layout(data: &CampbellData) -> anyhow::Result<Layout> {
             )));
         }
     }
-    if let Some((a, b)) = data.speed_range_rpm {
-        if !(a.is_finite() && b.is_finite()) {
-            return Err(bad(format!("operating speed range {a}..{b} rpm is not finite")));
-        }
+    if let Some((a, b)) = data.speed_range_rpm
+        && !(a.is_finite() && b.is_finite())
+    {
+        return Err(bad(format!("operating speed range {a}..{b} rpm is not finite")));
     }
     let fmax_data = data
         .branches

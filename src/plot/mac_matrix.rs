@@ -63,25 +63,20 @@ pub fn plot_mac_matrix(
     }
 
     // Square cells: the picture is sized from the cell size and the label lengths.
-    let cell = (720 / nr.max(nc) as u32).clamp(16, 90);
+    let cell = (720 / nr.max(nc) as u32).clamp(16, 140);
     let label_px = if nr.max(nc) > 30 { 13 } else { 18 };
     let row_w = row_labels.iter().map(|s| text_px(s, label_px)).max().unwrap_or(0).clamp(10, 320);
     let col_w = col_labels.iter().map(|s| text_px(s, label_px)).max().unwrap_or(0).clamp(10, 320);
     // Column labels wider than a cell are written vertically.
     let rotate = col_w + 6 > cell;
     let bottom = if rotate { col_w + 16 } else { label_px + 16 } + 34;
-    let mut left = row_w + 16 + 40;
-    let (mut caption, margin, bar_w) = (50u32, 20u32, 150u32);
-    // Exact sizes (title area split off by hand) keep the cells square; small matrices get
-    // extra room on the left and at the title instead of stretched cells.
-    let width_min = 2 * margin + left + nc as u32 * cell + bar_w;
-    left += 600u32.saturating_sub(width_min);
-    let height_min = caption + 2 * margin + nr as u32 * cell + bottom;
-    caption += 400u32.saturating_sub(height_min);
+    let left = row_w + 16 + 40;
+    let (caption, margin, bar_w) = (50u32, 20u32, 150u32);
+    // Exact sizes (title area split off by hand) keep the cells square.
     let width = 2 * margin + left + nc as u32 * cell + bar_w;
     let height = caption + 2 * margin + nr as u32 * cell + bottom;
     let show_values = nr <= MAC_VALUES_MAX && nc <= MAC_VALUES_MAX;
-    let value_px = ((cell as f64 / 3.4) as u32).clamp(9, 20);
+    let value_px = ((cell as f64 / 3.4) as u32).clamp(9, 22);
 
     render_png(path, (width, height), |root| {
         let (main, bar) = root.split_horizontally(width - bar_w);

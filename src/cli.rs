@@ -135,6 +135,73 @@ pub enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Modes at rest of a system (connectors linearized at their working points), with
+    /// types and energy shares.
+    Modes {
+        /// System file (.toml).
+        system: PathBuf,
+        #[command(flatten)]
+        sys: SystemArgs,
+        /// Write the modes as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write wireframe pictures of the first modes into this directory.
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
+    /// Campbell diagram: complex modes over speed, whirl, critical speeds.
+    Campbell {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Reference speeds FROM:TO:N (rpm).
+        #[arg(long)]
+        speeds: String,
+        /// Rotor (spinning frame) whose speed is the x axis (default: the model's reference).
+        #[arg(long)]
+        reference: Option<String>,
+        #[command(flatten)]
+        sys: SystemArgs,
+        /// Write the diagram as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the diagram as PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
+    /// FRF between two sensors by modal superposition.
+    Frf {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Input sensor (force at its point along its direction).
+        #[arg(long = "in")]
+        input: String,
+        /// Output sensor.
+        #[arg(long = "out")]
+        output: String,
+        /// receptance, mobility or accelerance.
+        #[arg(long, default_value = "receptance")]
+        kind: String,
+        /// Highest frequency (Hz), default the model's f_max_hz.
+        #[arg(long)]
+        fmax: Option<f64>,
+        /// Frequency points.
+        #[arg(long, default_value_t = 2000)]
+        points: usize,
+        /// Reference speed (rpm) of the FRF.
+        #[arg(long, default_value_t = 0.0)]
+        rpm: f64,
+        /// Also compute the FRF without these connectors (e.g. the hand), as overlay.
+        #[arg(long = "compare-without")]
+        compare_without: Vec<String>,
+        #[command(flatten)]
+        sys: SystemArgs,
+        /// Write the FRF as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write magnitude and phase as PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
     /// Generate a part from its TOML definition and write it as .inp, .vtu or a .png picture.
     Mesh {
         /// Part definition (.toml).
@@ -146,6 +213,38 @@ pub enum Command {
         #[arg(long)]
         refine: Option<usize>,
     },
+}
+
+/// Options shared by the system commands.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SystemArgs {
+    /// Variant of the model (connectors tagged with other variants are left out).
+    #[arg(long)]
+    pub variant: Option<String>,
+    /// Leave out these connectors (e.g. --without hand_arm).
+    #[arg(long)]
+    pub without: Vec<String>,
+    /// Include centrifugal stress stiffening (overrides the file).
+    #[arg(long)]
+    pub stress_stiffening: bool,
+    /// System modes used for Campbell and FRF (overrides the file).
+    #[arg(long)]
+    pub modes: Option<usize>,
+    /// Cache directory of superelements.
+    #[arg(long, default_value = "reductions/cache")]
+    pub cache: PathBuf,
+}
+
+impl SystemArgs {
+    fn options(&self) -> crate::system::commands::SystemOptions {
+        crate::system::commands::SystemOptions {
+            cache_dir: self.cache.clone(),
+            variant: self.variant.clone(),
+            without: self.without.clone(),
+            stress_stiffening: if self.stress_stiffening { Some(true) } else { None },
+            modes: self.modes,
+        }
+    }
 }
 
 /// `rotorcms uff ...`
@@ -225,6 +324,15 @@ fn name_file(path: &Path) -> impl Fn(anyhow::Error) -> anyhow::Error + '_ {
 
 fn dispatch(cmd: Command) -> anyhow::Result<()> {
     match cmd {
+        Command::Modes { system, sys, json, png } => {
+            crate::system::commands::modes_command(&system, &sys.options(), json.as_deref(), png.as_deref()).map(|_| ())
+        }
+        Command::Campbell { system, speeds, reference, sys, json, png } => {
+            crate::system::commands::campbell_command(&system, &sys.options(), &speeds, reference.as_deref(), json.as_deref(), png.as_deref()).map(|_| ())
+        }
+        Command::Frf { system, input, output, kind, fmax, points, rpm, compare_without, sys, json, png } => {
+            crate::system::commands::frf_command(&system, &sys.options(), &input, &output, &kind, fmax, points, rpm, &compare_without, json.as_deref(), png.as_deref())
+        }
         Command::Modal { mesh, modes, fmax, material, c3d20r_mass, json, vtu, png } => {
             let mat = material_arg(&material)?;
             let mut loaded = load_mesh(&mesh, mat.as_ref())?;

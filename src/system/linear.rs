@@ -16,17 +16,7 @@ use faer::{Mat, c64};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
-/// Whirl direction of a mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Whirl {
-    /// Same sense as the spin.
-    Forward,
-    /// Against the spin.
-    Backward,
-    /// No clear orbit (axial, torsional, planar).
-    Mixed,
-}
+pub use crate::plot::campbell::Whirl;
 
 /// A dense block of a part in system coordinates.
 #[derive(Debug, Clone)]

@@ -2,8 +2,10 @@
 //! rigid bodies and linearized connectors, and the linear analyses (modes at rest, Campbell
 //! diagrams, FRFs).
 
+pub mod commands;
 pub mod linear;
 pub mod model;
+pub mod pictures;
 pub mod spec;
 
 pub use model::SystemModel;

@@ -1,0 +1,222 @@
+//! Rotor benchmarks from 3D solids against published beam-model and analytic references
+//! (values copied from /work/shared/reference/README.md, section "Rotor benchmarks").
+//!
+//! Each rotor is one generated `stepped_shaft` part (disks are full-radius segments of the same
+//! solid), reduced by Craig-Bampton with rbe3 end faces, placed in a spinning frame and put on
+//! `law = "linear"` bearings; frequencies come from `linear::campbell`. The beam references
+//! model the disks as rigid and the shaft under them as a plain beam; the solid disks are
+//! elastic but stiffen the shaft over their thickness, so the solid models are a little stiffer
+//! (the offsets measured are quoted at each test). Reductions are cached under
+//! CARGO_TARGET_TMPDIR, so only the first run pays for them.
+
+use rotorcms::system::linear::{self, Campbell, Whirl};
+use rotorcms::system::SystemModel;
+use std::f64::consts::{PI, TAU};
+use std::path::PathBuf;
+
+fn data(rotor: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/rotors").join(rotor).join("system.toml")
+}
+
+/// One cache per rotor (tests run in parallel threads).
+fn cache(rotor: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rotor_benchmarks").join(rotor)
+}
+
+fn load(rotor: &str) -> SystemModel {
+    let c = cache(rotor);
+    std::fs::create_dir_all(&c).expect("cache dir");
+    SystemModel::load(&data(rotor), &c, None, &|_| {}).unwrap_or_else(|e| panic!("{rotor}: {e:#}"))
+}
+
+/// Campbell diagram at `rpm` with the file's analysis settings, and the frequencies (Hz) of
+/// the modes at rest that are not lateral (axial, torsional, rigid).
+fn campbell(m: &SystemModel, rpm: &[f64]) -> (Campbell, Vec<f64>) {
+    let sys = linear::assemble(m, m.spec.analysis.stress_stiffening, &[]).expect("assemble");
+    let basis = linear::modal_basis(&sys, m.spec.analysis.modes, m.spec.analysis.full_limit).expect("modal basis");
+    let rest = linear::rest_modes(m, &sys, &basis).expect("rest modes");
+    let other: Vec<f64> = rest.iter().filter(|r| r.kind != "lateral").map(|r| r.frequency_hz).collect();
+    (linear::campbell(m, &basis, rpm, None, m.spec.analysis.f_max_hz).expect("campbell"), other)
+}
+
+/// The `n` lowest lateral branches (by frequency at the first speed, which must be rest):
+/// branches that start at a non-lateral rest mode (axial and torsional modes do not change
+/// with speed, and carry no bearing damping) are left out, as are rigid-body modes.
+fn lowest_branches<'a>(c: &'a Campbell, other: &[f64], n: usize) -> Vec<&'a linear::CampbellMode> {
+    assert_eq!(c.speeds_rpm[0], 0.0);
+    let lateral = |f: f64| f > 1.0 && !other.iter().any(|&o| (f - o).abs() <= 1e-6 * o.abs().max(1.0));
+    let mut b: Vec<&linear::CampbellMode> = c.modes.iter().filter(|b| lateral(b.frequencies_hz[0])).collect();
+    b.sort_by(|x, y| x.frequencies_hz[0].total_cmp(&y.frequencies_hz[0]));
+    assert!(b.len() >= n, "only {} elastic branches below f_max", b.len());
+    b.truncate(n);
+    b
+}
+
+/// Frequencies of `branches` at speed index `k`, sorted.
+fn sorted_at(branches: &[&linear::CampbellMode], k: usize) -> Vec<f64> {
+    let mut f: Vec<f64> = branches.iter().map(|b| b.frequencies_hz[k]).collect();
+    assert!(f.iter().all(|x| x.is_finite()), "a branch was lost at speed index {k}: {f:?}");
+    f.sort_by(f64::total_cmp);
+    f
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b) / b
+}
+
+/// Compare and report; returns the largest |relative error|.
+fn compare(label: &str, got: &[f64], want: &[f64], tol: f64) -> f64 {
+    assert_eq!(got.len(), want.len());
+    let mut worst: f64 = 0.0;
+    for (g, w) in got.iter().zip(want) {
+        let e = rel(*g, *w);
+        println!("{label}: {g:10.4} vs {w:10.4}  {:+.3} %", 100.0 * e);
+        worst = worst.max(e.abs());
+    }
+    assert!(worst <= tol, "{label}: worst error {:.3} % exceeds {:.1} %", 100.0 * worst, 100.0 * tol);
+    worst
+}
+
+/// Mass (kg) of the elements of set `set` whose centroid lies outside radius `r_in` (part
+/// coordinates, axis z): the disk annulus without the shaft running through it.
+fn annulus_mass(m: &SystemModel, set: &str, r_in: f64) -> f64 {
+    let mesh = &m.parts[0].mesh;
+    let els = mesh.element_sets.get(set).unwrap_or_else(|| panic!("element set {set}"));
+    let mut mass = 0.0;
+    for &e in els {
+        let el = &mesh.elements[e];
+        let x: Vec<[f64; 3]> = el.nodes.iter().map(|&n| mesh.coords[n]).collect();
+        let c = x.iter().fold([0.0; 2], |a, p| [a[0] + p[0], a[1] + p[1]]);
+        let r = (c[0] / x.len() as f64).hypot(c[1] / x.len() as f64);
+        if r > r_in {
+            let v = rotorcms::fe::element::element_volume(el.kind, &x).expect("volume");
+            mass += v * mesh.materials[el.material].density;
+        }
+    }
+    mass
+}
+
+/// Lalanne & Ferraris 3-disk rotor, Code_Aster SDLL124A. Reference (Hz): 0 rpm 60.6148,
+/// 63.026, 169.49, 185.563; 30000 rpm 54.112, 68.122, 154.65, 196.0 (published); 10000 rpm
+/// 59.121, 64.349, 166.958, 187.522 and 20000 rpm 56.705, 66.265, 161.277, 191.501 (Timoshenko
+/// beam). Disks: m = 14.58013, 45.94579, 55.13495 kg.
+///
+/// Tolerance 2 %: the reference is a beam with rigid disks; the solid disks also stiffen the
+/// shaft over 0.16 m of its 1.3 m and add their own (small) flexibility.
+/// Mesh convergence (16 around, 0.025 m radial, 0.05 m axial, fcut 3000 Hz) against
+/// 24 around, 0.0125 m radial, 0.025 m axial: see the numbers in the final report of
+/// the test run; differences are quoted where the test data are committed.
+#[test]
+fn sdll124a_lalanne_ferraris_three_disks() {
+    let t0 = std::time::Instant::now();
+    let m = load("sdll124a");
+    // Disk masses from the mesh: the annulus r > 0.05 m of each disk segment (the reference's
+    // disks have inner radius 0.05 m, the shaft continuing through them). The 16-sided
+    // mesh with quadratic (curved) edges is exact up to the chordal error of the arcs.
+    for (set, want) in [("DISK_1", 14.58013), ("DISK_2", 45.94579), ("DISK_3", 55.13495)] {
+        let got = annulus_mass(&m, set, 0.05);
+        println!("{set}: mass {got:.4} kg vs {want} kg ({:+.3} %)", 100.0 * rel(got, want));
+        assert!(rel(got, want).abs() < 0.005, "{set}: mass {got} kg vs {want} kg");
+    }
+    let rpm = [0.0, 10000.0, 20000.0, 30000.0];
+    let (c, other) = campbell(&m, &rpm);
+    let b = lowest_branches(&c, &other, 4);
+    let reference = [
+        [60.6148, 63.026, 169.49, 185.563],
+        [59.121, 64.349, 166.958, 187.522],
+        [56.705, 66.265, 161.277, 191.501],
+        [54.112, 68.122, 154.65, 196.0],
+    ];
+    let mut worst: f64 = 0.0;
+    for (k, want) in reference.iter().enumerate() {
+        worst = worst.max(compare(&format!("SDLL124A {:5} rpm", rpm[k]), &sorted_at(&b, k), want, 0.02));
+    }
+    // Gyroscopic splitting: at 30000 rpm the branches whirl backward, forward, backward, forward.
+    let mut at_top: Vec<(f64, Whirl)> = b.iter().map(|x| (x.frequencies_hz[3], x.whirl[3])).collect();
+    at_top.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let whirls: Vec<Whirl> = at_top.iter().map(|x| x.1).collect();
+    assert_eq!(whirls, [Whirl::Backward, Whirl::Forward, Whirl::Backward, Whirl::Forward], "{at_top:?}");
+    println!("SDLL124A worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
+}
+
+/// Friswell et al., Dynamics of Rotating Machines (2010), Example 5.9.1. Reference (rad/s):
+/// 0 rpm 86.66 (x2), 274.31 (x2), 716.79 (x2); 4000 rpm 85.39, 87.80, 251.78, 294.71, 600.18,
+/// 827.08.
+///
+/// Tolerance 2 %: beam with rigid disks as reference (see the module comment).
+#[test]
+fn friswell_591_two_disks() {
+    let t0 = std::time::Instant::now();
+    let m = load("friswell_591");
+    let rpm = [0.0, 4000.0];
+    let (c, other) = campbell(&m, &rpm);
+    let b = lowest_branches(&c, &other, 6);
+    let reference = [[86.66, 86.66, 274.31, 274.31, 716.79, 716.79], [85.39, 87.80, 251.78, 294.71, 600.18, 827.08]];
+    let mut worst: f64 = 0.0;
+    for (k, want) in reference.iter().enumerate() {
+        let got: Vec<f64> = sorted_at(&b, k).iter().map(|f| f * TAU).collect();
+        worst = worst.max(compare(&format!("Friswell 5.9.1 {:5} rpm (rad/s)", rpm[k]), &got, want, 0.02));
+    }
+    println!("Friswell worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
+}
+
+/// Code_Aster SDLL141A (analytic Timoshenko, nu = 0.3): simply supported spinning shaft.
+/// Reference (Hz): at rest 122.291, 483.840, 1069.722; at Omega = 1e4 rad/s backward/forward
+/// 119.336/125.318, 472.449/495.481, 1045.566/1094.329.
+///
+/// Tolerance 1 %: the reference is the exact Timoshenko solution and the solid is a slender
+/// (L/d = 18) uniform shaft, so only discretization and the pin model (rbe3 end faces)
+/// separate them.
+#[test]
+fn sdll141a_spinning_shaft_whirl() {
+    let t0 = std::time::Instant::now();
+    let m = load("sdll141a");
+    let omega_top = 1e4;
+    let rpm: Vec<f64> = [0.0, 0.25, 0.5, 0.75, 1.0].iter().map(|s| s * omega_top * 60.0 / TAU).collect();
+    let (c, other) = campbell(&m, &rpm);
+    let b = lowest_branches(&c, &other, 6);
+    let at_rest = [122.291, 483.840, 1069.722];
+    let at_speed = [(119.336, 125.318), (472.449, 495.481), (1045.566, 1094.329)];
+    let top = rpm.len() - 1;
+    let mut worst: f64 = 0.0;
+    for (p, pair) in b.chunks(2).enumerate() {
+        let rest: Vec<f64> = pair.iter().map(|x| x.frequencies_hz[0]).collect();
+        worst = worst.max(compare(&format!("SDLL141A rest pair {}", p + 1), &rest, &[at_rest[p]; 2], 0.01));
+        let (bw, fw) = if pair[0].frequencies_hz[top] < pair[1].frequencies_hz[top] { (pair[0], pair[1]) } else { (pair[1], pair[0]) };
+        worst = worst.max(compare(&format!("SDLL141A pair {} at 1e4 rad/s (B, F)", p + 1), &[bw.frequencies_hz[top], fw.frequencies_hz[top]], &[at_speed[p].0, at_speed[p].1], 0.01));
+        for k in 1..rpm.len() {
+            assert_eq!(bw.whirl[k], Whirl::Backward, "pair {}: lower branch at {:.0} rpm whirls {:?}", p + 1, rpm[k], bw.whirl[k]);
+            assert_eq!(fw.whirl[k], Whirl::Forward, "pair {}: upper branch at {:.0} rpm whirls {:?}", p + 1, rpm[k], fw.whirl[k]);
+            assert!(bw.frequencies_hz[k] < bw.frequencies_hz[k - 1], "pair {}: backward branch does not decrease: {:?}", p + 1, bw.frequencies_hz);
+            assert!(fw.frequencies_hz[k] > fw.frequencies_hz[k - 1], "pair {}: forward branch does not increase: {:?}", p + 1, fw.frequencies_hz);
+        }
+    }
+    println!("SDLL141A worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
+}
+
+/// Rigid rotor on two isotropic supports k at z = +-a from the centre of mass (README,
+/// "Rotor benchmarks"): cylindrical w = sqrt(2k/m), conical from
+/// J_t w^2 -+ J_p Omega w - 2 k a^2 = 0, axial sqrt(k_z/m); the spin (torsion) mode is free.
+/// The whole spectrum (5 non-zero modes) is compared at each speed.
+///
+/// Tolerance 0.5 %: the model is exact (6 DOFs, no discretization); anything beyond round-off
+/// is a wrong gyroscopic term or connector placement.
+#[test]
+fn rigid_rotor_gyroscopics_analytic() {
+    let m = load("rigid_rotor");
+    let (mass, jt, jp, k, a, kz): (f64, f64, f64, f64, f64, f64) = (10.0, 0.05, 0.08, 1e6, 0.1, 9e6);
+    let rpm = [0.0, 3000.0, 10000.0];
+    // The whole spectrum, axial mode included.
+    let (c, _) = campbell(&m, &rpm);
+    let b = lowest_branches(&c, &[], 5);
+    assert_eq!(c.modes.iter().filter(|x| x.frequencies_hz[0] > 1.0).count(), 5, "a rigid rotor on springs has 5 elastic modes");
+    for (i, &n) in rpm.iter().enumerate() {
+        let om = n * TAU / 60.0;
+        let cyl = (2.0 * k / mass).sqrt();
+        let disc = ((jp * om).powi(2) + 8.0 * jt * k * a * a).sqrt();
+        let (backward, forward) = ((-jp * om + disc) / (2.0 * jt), (jp * om + disc) / (2.0 * jt));
+        let mut want: Vec<f64> = [cyl, cyl, backward, forward, (kz / mass).sqrt()].iter().map(|w| w / (2.0 * PI)).collect();
+        want.sort_by(f64::total_cmp);
+        compare(&format!("rigid rotor {n:5} rpm"), &sorted_at(&b, i), &want, 0.005);
+    }
+}

@@ -1,13 +1,18 @@
 //! Rotor benchmarks from 3D solids against published beam-model and analytic references
 //! (values copied from /work/shared/reference/README.md, section "Rotor benchmarks").
 //!
-//! Each rotor is one generated `stepped_shaft` part (disks are full-radius segments of the same
-//! solid), reduced by Craig-Bampton with rbe3 end faces, placed in a spinning frame and put on
-//! `law = "linear"` bearings; frequencies come from `linear::campbell`. The beam references
-//! model the disks as rigid and the shaft under them as a plain beam; the solid disks are
-//! elastic but stiffen the shaft over their thickness, so the solid models are a little stiffer
-//! (the offsets measured are quoted at each test). Reductions are cached under
-//! CARGO_TARGET_TMPDIR, so only the first run pays for them.
+//! Each flexible rotor is one generated `stepped_shaft` part, reduced by Craig-Bampton with
+//! rbe3 end faces as bearing seats (the beam references put their bearings on the end nodes;
+//! an rbe3 on the end face carries the mean motion of that section, which is what a beam node
+//! is), placed in a spinning frame and put on `law = "linear"` bearings, axially held at one
+//! end only; frequencies come from `linear::campbell`. Two builds per disk rotor:
+//! - disks as full-radius segments of the same solid: elastic, and they stiffen the shaft
+//!   over their thickness, so these run 1-4 % above the beams (one-sided band, see each test);
+//! - the references' rigid disks (rigid bodies) on the solid shaft: these must match the beams
+//!   closely, which shows that the offset of the first kind is the disks' stiffening.
+//! Plus SDLL141A (plain shaft, analytic Timoshenko) and an analytic rigid rotor that checks the
+//! rigid-body gyroscopic terms alone. Reductions are cached under CARGO_TARGET_TMPDIR, so only
+//! the first run pays for them.
 
 use rotorcms::system::linear::{self, Campbell, Whirl};
 use rotorcms::system::SystemModel;
@@ -66,14 +71,20 @@ fn rel(a: f64, b: f64) -> f64 {
 
 /// Compare and report; returns the largest |relative error|.
 fn compare(label: &str, got: &[f64], want: &[f64], tol: f64) -> f64 {
+    compare_band(label, got, want, (-tol, tol))
+}
+
+/// Compare and report: every relative error (got - want) / want must lie in `band`; returns
+/// the largest |relative error|.
+fn compare_band(label: &str, got: &[f64], want: &[f64], band: (f64, f64)) -> f64 {
     assert_eq!(got.len(), want.len());
     let mut worst: f64 = 0.0;
     for (g, w) in got.iter().zip(want) {
         let e = rel(*g, *w);
         println!("{label}: {g:10.4} vs {w:10.4}  {:+.3} %", 100.0 * e);
+        assert!(e >= band.0 && e <= band.1, "{label}: {g} vs {w}: error {:+.3} % outside [{:+.1} %, {:+.1} %]", 100.0 * e, 100.0 * band.0, 100.0 * band.1);
         worst = worst.max(e.abs());
     }
-    assert!(worst <= tol, "{label}: worst error {:.3} % exceeds {:.1} %", 100.0 * worst, 100.0 * tol);
     worst
 }
 
@@ -96,16 +107,49 @@ fn annulus_mass(m: &SystemModel, set: &str, r_in: f64) -> f64 {
     mass
 }
 
-/// Lalanne & Ferraris 3-disk rotor, Code_Aster SDLL124A. Reference (Hz): 0 rpm 60.6148,
-/// 63.026, 169.49, 185.563; 30000 rpm 54.112, 68.122, 154.65, 196.0 (published); 10000 rpm
-/// 59.121, 64.349, 166.958, 187.522 and 20000 rpm 56.705, 66.265, 161.277, 191.501 (Timoshenko
-/// beam). Disks: m = 14.58013, 45.94579, 55.13495 kg.
+/// SDLL124A reference (Hz) at 0, 10000, 20000, 30000 rpm: the four lowest whirl frequencies.
+const SDLL124A_RPM: [f64; 4] = [0.0, 10000.0, 20000.0, 30000.0];
+const SDLL124A_HZ: [[f64; 4]; 4] = [
+    [60.6148, 63.026, 169.49, 185.563],
+    [59.121, 64.349, 166.958, 187.522],
+    [56.705, 66.265, 161.277, 191.501],
+    [54.112, 68.122, 154.65, 196.0],
+];
+
+/// Four lowest lateral branches of an SDLL124A model against the reference, and their whirl
+/// at 30000 rpm; returns the worst relative error.
+fn sdll124a_campbell(m: &SystemModel, band: (f64, f64)) -> f64 {
+    let (c, other) = campbell(m, &SDLL124A_RPM);
+    let b = lowest_branches(&c, &other, 4);
+    let mut worst: f64 = 0.0;
+    for (k, want) in SDLL124A_HZ.iter().enumerate() {
+        worst = worst.max(compare_band(&format!("{} {:5} rpm", m.name, SDLL124A_RPM[k]), &sorted_at(&b, k), want, band));
+    }
+    // Gyroscopic splitting: at 30000 rpm the branches whirl backward, forward, backward, forward.
+    let mut at_top: Vec<(f64, Whirl)> = b.iter().map(|x| (x.frequencies_hz[3], x.whirl[3])).collect();
+    at_top.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let whirls: Vec<Whirl> = at_top.iter().map(|x| x.1).collect();
+    assert_eq!(whirls, [Whirl::Backward, Whirl::Forward, Whirl::Backward, Whirl::Forward], "{at_top:?}");
+    worst
+}
+
+/// Lalanne & Ferraris 3-disk rotor, Code_Aster SDLL124A, disks as solid segments of the
+/// shaft. Reference (Hz): 0 rpm 60.6148, 63.026, 169.49, 185.563; 30000 rpm 54.112, 68.122,
+/// 154.65, 196.0 (published); 10000 rpm 59.121, 64.349, 166.958, 187.522 and 20000 rpm 56.705,
+/// 66.265, 161.277, 191.501 (Timoshenko beam). Disks: m = 14.58013, 45.94579, 55.13495 kg.
 ///
-/// Tolerance 2 %: the reference is a beam with rigid disks; the solid disks also stiffen the
-/// shaft over 0.16 m of its 1.3 m and add their own (small) flexibility.
-/// Mesh convergence (16 around, 0.025 m radial, 0.05 m axial, fcut 3000 Hz) against
-/// 24 around, 0.0125 m radial, 0.025 m axial: see the numbers in the final report of
-/// the test run; differences are quoted where the test data are committed.
+/// Tolerance: the 2 % first aimed at is NOT met, for a physical reason. The solid runs
+/// +1.0 % .. +3.1 % above the beam (worst: 4th mode at rest, +3.09 %), because the solid
+/// disks make the shaft rigid over their thickness (0.16 m of 1.3 m) where the beam keeps it
+/// slender. `sdll124a_rigid_disks_on_solid_shaft` puts the reference's rigid disks on the same
+/// solid shaft and matches to 0.02 % at rest, so shaft, bearings and gyroscopics are right and
+/// the offset is the disk stiffening. Hence a one-sided band: every frequency must be above
+/// the beam's (stiffening, never softening) and by at most 3.5 % (measured worst + 0.4 %).
+///
+/// Mesh convergence (16 around, radial 0.025 m, axial 0.05 m, fcut 3000 Hz; 5.8 s cold)
+/// against 24 around, radial 0.0125 m, axial 0.025 m (65 s cold), at rest:
+/// 62.274 / 64.902 / 173.685 / 191.305 Hz vs 62.117 / 64.724 / 173.301 / 190.776 Hz
+/// (-0.25 / -0.27 / -0.22 / -0.28 %): the converged offset is +2.5 .. +2.8 % at rest.
 #[test]
 fn sdll124a_lalanne_ferraris_three_disks() {
     let t0 = std::time::Instant::now();
@@ -118,45 +162,46 @@ fn sdll124a_lalanne_ferraris_three_disks() {
         println!("{set}: mass {got:.4} kg vs {want} kg ({:+.3} %)", 100.0 * rel(got, want));
         assert!(rel(got, want).abs() < 0.005, "{set}: mass {got} kg vs {want} kg");
     }
-    let rpm = [0.0, 10000.0, 20000.0, 30000.0];
-    let (c, other) = campbell(&m, &rpm);
-    let b = lowest_branches(&c, &other, 4);
-    let reference = [
-        [60.6148, 63.026, 169.49, 185.563],
-        [59.121, 64.349, 166.958, 187.522],
-        [56.705, 66.265, 161.277, 191.501],
-        [54.112, 68.122, 154.65, 196.0],
-    ];
-    let mut worst: f64 = 0.0;
-    for (k, want) in reference.iter().enumerate() {
-        worst = worst.max(compare(&format!("SDLL124A {:5} rpm", rpm[k]), &sorted_at(&b, k), want, 0.02));
-    }
-    // Gyroscopic splitting: at 30000 rpm the branches whirl backward, forward, backward, forward.
-    let mut at_top: Vec<(f64, Whirl)> = b.iter().map(|x| (x.frequencies_hz[3], x.whirl[3])).collect();
-    at_top.sort_by(|x, y| x.0.total_cmp(&y.0));
-    let whirls: Vec<Whirl> = at_top.iter().map(|x| x.1).collect();
-    assert_eq!(whirls, [Whirl::Backward, Whirl::Forward, Whirl::Backward, Whirl::Forward], "{at_top:?}");
+    let worst = sdll124a_campbell(&m, (0.0, 0.035));
     println!("SDLL124A worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
 }
 
-/// Friswell et al., Dynamics of Rotating Machines (2010), Example 5.9.1. Reference (rad/s):
-/// 0 rpm 86.66 (x2), 274.31 (x2), 716.79 (x2); 4000 rpm 85.39, 87.80, 251.78, 294.71, 600.18,
-/// 827.08.
+/// Friswell Ex. 5.9.1 reference (rad/s) at 0 and 4000 rpm: the six lowest lateral modes.
+const FRISWELL_RPM: [f64; 2] = [0.0, 4000.0];
+const FRISWELL_RAD_S: [[f64; 6]; 2] = [[86.66, 86.66, 274.31, 274.31, 716.79, 716.79], [85.39, 87.80, 251.78, 294.71, 600.18, 827.08]];
+
+/// Six lowest lateral branches of a Friswell 5.9.1 model against the reference; returns the
+/// worst relative error.
+fn friswell_campbell(m: &SystemModel, band: (f64, f64)) -> f64 {
+    let (c, other) = campbell(m, &FRISWELL_RPM);
+    let b = lowest_branches(&c, &other, 6);
+    let mut worst: f64 = 0.0;
+    for (k, want) in FRISWELL_RAD_S.iter().enumerate() {
+        let got: Vec<f64> = sorted_at(&b, k).iter().map(|f| f * TAU).collect();
+        worst = worst.max(compare_band(&format!("{} {:5} rpm (rad/s)", m.name, FRISWELL_RPM[k]), &got, want, band));
+    }
+    worst
+}
+
+/// Friswell, Penny, Garvey & Lees, Dynamics of Rotating Machines (2010), Example 5.9.1, disks as
+/// solid segments of the shaft. Reference (rad/s): 0 rpm 86.66 (x2), 274.31 (x2), 716.79 (x2);
+/// 4000 rpm 85.39, 87.80, 251.78, 294.71, 600.18, 827.08.
 ///
-/// Tolerance 2 %: beam with rigid disks as reference (see the module comment).
+/// Tolerance: as for SDLL124A, the 2 % first aimed at is NOT met: the solid runs +2.65 % ..
+/// +4.01 % above the beam (worst: first backward mode at 4000 rpm), the local stiffening by
+/// 70 mm thick disks on a 50 mm shaft. `friswell_591_rigid_disks_on_solid_shaft` (rigid
+/// annular disks on the same solid shaft) matches to 0.25 %, so the offset is the disks'.
+/// One-sided band: above the beam, by at most 4.5 % (measured worst + 0.5 %).
+///
+/// Mesh convergence (16 around, radial 0.0125 m, axial 0.05 m, fcut 2000 Hz; 7.7 s cold)
+/// against 24 around, radial 0.00625 m, axial 0.025 m (97 s cold), at rest:
+/// 89.990 / 282.756 / 736.547 rad/s vs 89.813 / 282.33 / 735.37 rad/s (-0.20 / -0.15 /
+/// -0.16 %): the converged offset is +2.6 .. +3.6 % at rest.
 #[test]
 fn friswell_591_two_disks() {
     let t0 = std::time::Instant::now();
     let m = load("friswell_591");
-    let rpm = [0.0, 4000.0];
-    let (c, other) = campbell(&m, &rpm);
-    let b = lowest_branches(&c, &other, 6);
-    let reference = [[86.66, 86.66, 274.31, 274.31, 716.79, 716.79], [85.39, 87.80, 251.78, 294.71, 600.18, 827.08]];
-    let mut worst: f64 = 0.0;
-    for (k, want) in reference.iter().enumerate() {
-        let got: Vec<f64> = sorted_at(&b, k).iter().map(|f| f * TAU).collect();
-        worst = worst.max(compare(&format!("Friswell 5.9.1 {:5} rpm (rad/s)", rpm[k]), &got, want, 0.02));
-    }
+    let worst = friswell_campbell(&m, (0.0, 0.045));
     println!("Friswell worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
 }
 
@@ -219,4 +264,37 @@ fn rigid_rotor_gyroscopics_analytic() {
         want.sort_by(f64::total_cmp);
         compare(&format!("rigid rotor {n:5} rpm"), &sorted_at(&b, i), &want, 0.005);
     }
+}
+
+/// SDLL124A with the reference's own rigid disks (README masses and inertias) on the solid
+/// shaft, joined to node rings at the disk centres: the same reference values as
+/// [`sdll124a_lalanne_ferraris_three_disks`]. This separates the shaft/bearing/gyroscopic
+/// modelling (which should match the beam closely) from the stiffening by solid disks.
+///
+/// Tolerance 1 %: measured +0.02 % at rest and within 0.15 % against the Timoshenko values at
+/// 10000 and 20000 rpm; the published 30000 rpm values (from the original, coarser beam model)
+/// are met to -0.55 % (3rd mode). Joints: stiff linear connectors (1e11 N/m, 1e10 N m/rad),
+/// not `law = "tie"`, whose rotational penalty (stiffness x 1e-4 = 1e6 N m/rad) would be
+/// softer than the shaft's bending stiffness EI/L ~ 3e6 N m/rad.
+#[test]
+fn sdll124a_rigid_disks_on_solid_shaft() {
+    let t0 = std::time::Instant::now();
+    let m = load("sdll124a_rigid_disks");
+    let worst = sdll124a_campbell(&m, (-0.01, 0.01));
+    println!("SDLL124A rigid disks worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
+}
+
+/// Friswell Ex. 5.9.1 with rigid disks (annuli on the shaft, properties in the system file) on
+/// the solid shaft: the same reference values as [`friswell_591_two_disks`].
+///
+/// Tolerance 0.5 %: measured worst -0.24 % (600.18 rad/s at 4000 rpm), all others within
+/// 0.1 %; the reference is itself a beam FE model with few elements. The disk data (annuli
+/// with the shaft's diameter as bore, Id with the thickness term) reproduce 86.66 rad/s to
+/// 1e-5, which identifies them as the book's.
+#[test]
+fn friswell_591_rigid_disks_on_solid_shaft() {
+    let t0 = std::time::Instant::now();
+    let m = load("friswell_591_rigid_disks");
+    let worst = friswell_campbell(&m, (-0.005, 0.005));
+    println!("Friswell rigid disks worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
 }

@@ -29,7 +29,7 @@ fn cb_errors(kind: CouplingKind, n: usize) -> Vec<f64> {
         "block",
         &mesh,
         &itf,
-        &ReductionSettings { modes: ModeSelection::Count(n), clamp_nodes: clamp.clone(), frame_interface: None },
+        &ReductionSettings { modes: ModeSelection::Count(n), clamp_nodes: clamp.clone(), frame_interface: None, spin_axis: None },
         &|_| {},
     )
     .expect("reduction");
@@ -88,7 +88,7 @@ fn mass_properties_and_static_response_are_exact() {
         "block",
         &mesh,
         &itf,
-        &ReductionSettings { modes: ModeSelection::Count(8), clamp_nodes: vec![], frame_interface: None },
+        &ReductionSettings { modes: ModeSelection::Count(8), clamp_nodes: vec![], frame_interface: None, spin_axis: None },
         &|_| {},
     )
     .unwrap();

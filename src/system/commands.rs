@@ -134,10 +134,11 @@ pub fn campbell_command(path: &Path, opts: &SystemOptions, speeds: &str, referen
 /// Print the critical speeds.
 pub fn print_campbell(c: &Campbell) {
     println!("critical speeds (reference: {}, operating range {:.0}..{:.0} rpm):", c.reference, c.speed_range_rpm[0], c.speed_range_rpm[1]);
-    if c.critical_speeds.is_empty() {
-        println!("  none in the speed grid");
+    let fw: Vec<_> = c.critical_speeds.iter().filter(|k| k.whirl == linear::Whirl::Forward).collect();
+    if fw.is_empty() {
+        println!("  no forward-whirl crossing in the speed grid");
     }
-    for k in &c.critical_speeds {
+    for k in fw {
         let w = format!("{:?}", k.whirl).to_lowercase();
         println!(
             "  {:<14} {:>9.0} rpm  {:>8.2} Hz  branch {:>2}  {:<8} {}",
@@ -148,6 +149,10 @@ pub fn print_campbell(c: &Campbell) {
             w,
             if k.in_speed_range { "in range" } else { "" }
         );
+    }
+    let others = c.critical_speeds.iter().filter(|k| k.whirl != linear::Whirl::Forward).count();
+    if others > 0 {
+        println!("  (+{others} crossings of backward-whirl or axial/torsional branches, listed in the JSON)");
     }
 }
 
@@ -189,7 +194,7 @@ pub fn plot_campbell(c: &Campbell, model: &str, f_max: f64, path: &Path) -> anyh
         critical: c
             .critical_speeds
             .iter()
-            .filter(|k| k.whirl != linear::Whirl::Backward)
+            .filter(|k| k.whirl == linear::Whirl::Forward && k.in_speed_range)
             .map(|k| CriticalMark { order: k.order.clone(), rpm: k.rpm, frequency_hz: k.frequency_hz, mode: k.mode })
             .collect(),
         speed_range_rpm: Some((c.speed_range_rpm[0], c.speed_range_rpm[1])),

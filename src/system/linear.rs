@@ -88,11 +88,14 @@ fn rotate_block(x: &Mat<f64>, groups: &[[usize; 3]], q: &Matrix3<f64>) -> Mat<f6
     y
 }
 
+/// The 3-vectors of a superelement's coordinates, each once (two `nodes` interfaces may share
+/// nodes; rotating a shared node twice would break the part's rigid-body motion).
 fn groups_of(se: &crate::reduction::craig_bampton::Superelement) -> Vec<[usize; 3]> {
     let mut g = Vec::new();
+    let mut seen = std::collections::HashSet::new();
     for i in &se.interfaces {
         for c in i.dofs.chunks(3) {
-            if c.len() == 3 {
+            if c.len() == 3 && seen.insert(c[0]) {
                 g.push([c[0], c[1], c[2]]);
             }
         }
@@ -553,12 +556,13 @@ pub struct CriticalSpeed {
     pub in_speed_range: bool,
 }
 
-/// Rows measuring lateral motion at the whirl reference points: (row over system DOFs for
-/// p1, for p2), p1 x p2 = the body's spin direction.
-fn whirl_rows(model: &SystemModel) -> Vec<(Vec<(usize, f64)>, Vec<(usize, f64)>)> {
+/// Rows measuring the orbit at the whirl reference points: (row along p1, along p2, along the
+/// spin axis e), p1 x p2 = e, for the translations of 6-DOF nodes and, scaled by a length of
+/// 0.1 m, for their rotations (the orbit of the spin axis' tip, so conical motion counts).
+fn whirl_rows(model: &SystemModel) -> Vec<[Vec<(usize, f64)>; 3]> {
     let mut out = Vec::new();
     let filter = model.spec.analysis.whirl_reference.clone();
-    let mut add = |body: BodyRef, dofs: [usize; 3], name: String| {
+    let mut add = |body: BodyRef, dofs: [usize; 6], name: String| {
         if let Some(f) = &filter {
             if !name.eq_ignore_ascii_case(f) && !name.split('.').next().map(|b| b.eq_ignore_ascii_case(f)).unwrap_or(false) {
                 return;
@@ -571,19 +575,27 @@ fn whirl_rows(model: &SystemModel) -> Vec<(Vec<(usize, f64)>, Vec<(usize, f64)>)
         let e = w.normalize();
         let fr = super::model::frame_from_axis(e, None);
         let (p1, p2) = (fr.column(0).into_owned(), fr.column(1).into_owned());
-        out.push(((0..3).map(|i| (dofs[i], p1[i])).collect(), (0..3).map(|i| (dofs[i], p2[i])).collect()));
+        out.push([(0..3).map(|i| (dofs[i], p1[i])).collect(), (0..3).map(|i| (dofs[i], p2[i])).collect(), (0..3).map(|i| (dofs[i], e[i])).collect()]);
+        // Tilt: the axis tip moves by theta x (L e): along p1 L theta.p2, along p2 -L theta.p1.
+        const L: f64 = 0.1;
+        out.push([
+            (0..3).map(|i| (dofs[3 + i], L * p2[i])).collect(),
+            (0..3).map(|i| (dofs[3 + i], -L * p1[i])).collect(),
+            (0..3).map(|i| (dofs[3 + i], L * e[i])).collect(),
+        ]);
     };
     for (pi, p) in model.parts.iter().enumerate() {
         for i in &p.se.interfaces {
             if i.kind != CouplingKind::Nodes {
                 let o = p.offset;
-                add(BodyRef::Part(pi), [o + i.dofs[0], o + i.dofs[1], o + i.dofs[2]], format!("{}.{}", p.name, i.name));
+                let d = &i.dofs;
+                add(BodyRef::Part(pi), [o + d[0], o + d[1], o + d[2], o + d[3], o + d[4], o + d[5]], format!("{}.{}", p.name, i.name));
             }
         }
     }
     for (ri, r) in model.rigid.iter().enumerate() {
         let o = r.offset;
-        add(BodyRef::Rigid(ri), [o, o + 1, o + 2], r.name.clone());
+        add(BodyRef::Rigid(ri), [o, o + 1, o + 2, o + 3, o + 4, o + 5], r.name.clone());
     }
     out
 }
@@ -629,23 +641,26 @@ pub fn campbell(model: &SystemModel, basis: &ModalBasis, speeds_rpm: &[f64], ref
     // Speed of the model's reference per unit speed of the chosen reference.
     let per = 1.0 / model.rotor_speed(refi, 1.0);
     let rows = whirl_rows(model);
-    let wphi: Vec<(Vec<f64>, Vec<f64>)> = rows
+    let wphi: Vec<[Vec<f64>; 3]> = rows
         .iter()
-        .map(|(a, b)| {
+        .map(|r| {
             let m = basis.phi.ncols();
             let f = |r: &Vec<(usize, f64)>| (0..m).map(|j| r.iter().map(|&(d, c)| c * basis.phi[(d, j)]).sum()).collect::<Vec<f64>>();
-            (f(a), f(b))
+            [f(&r[0]), f(&r[1]), f(&r[2])]
         })
         .collect();
     let whirl_of = |z: &[c64]| -> Whirl {
-        let (mut s, mut tot) = (0.0, 0.0);
-        for (a, b) in &wphi {
+        let (mut s, mut tot, mut ax) = (0.0, 0.0, 0.0);
+        for [a, b, e] in &wphi {
             let x: c64 = a.iter().zip(z).map(|(p, q)| q * p).sum();
             let y: c64 = b.iter().zip(z).map(|(p, q)| q * p).sum();
+            let w: c64 = e.iter().zip(z).map(|(p, q)| q * p).sum();
             s += -2.0 * (x.conj() * y).im;
             tot += x.norm_sqr() + y.norm_sqr();
+            ax += w.norm_sqr();
         }
-        if tot <= 0.0 {
+        // No orbit: nothing lateral, or mostly axial/torsional motion at the reference points.
+        if tot <= 1e-12 * (tot + ax).max(1e-300) || tot < 0.25 * ax || tot <= 0.0 {
             return Whirl::Mixed;
         }
         let w = s / tot;
@@ -802,4 +817,64 @@ pub fn frf(model: &SystemModel, basis: &ModalBasis, input: &str, output: &str, f
         });
     }
     Ok(out)
+}
+
+/// The six rigid-body motions of the whole system (translations, rotations about the
+/// origin) as system vectors: parts' interface nodes and rigid bodies follow them, modal
+/// coordinates are zero.
+pub fn rigid_motions(model: &SystemModel) -> Vec<Vec<f64>> {
+    (0..6)
+        .map(|c| {
+            let mut q = vec![0.0; model.ndof];
+            let (t, th) = if c < 3 {
+                (Vector3::from_fn(|i, _| if i == c { 1.0 } else { 0.0 }), Vector3::zeros())
+            } else {
+                (Vector3::zeros(), Vector3::from_fn(|i, _| if i == c - 3 { 1.0 } else { 0.0 }))
+            };
+            for p in &model.parts {
+                for i in &p.se.interfaces {
+                    if i.kind == CouplingKind::Nodes {
+                        for (k, &n) in i.nodes.iter().enumerate() {
+                            let u = t + th.cross(&p.to_system(p.mesh.coords[n]));
+                            for d in 0..3 {
+                                q[p.offset + i.dofs[3 * k + d]] = u[d];
+                            }
+                        }
+                    } else {
+                        let u = t + th.cross(&p.to_system(i.reference_point));
+                        for d in 0..3 {
+                            q[p.offset + i.dofs[d]] = u[d];
+                            q[p.offset + i.dofs[3 + d]] = th[d];
+                        }
+                    }
+                }
+            }
+            for r in &model.rigid {
+                let u = t + th.cross(&r.centre);
+                for d in 0..3 {
+                    q[r.offset + d] = u[d];
+                    q[r.offset + 3 + d] = th[d];
+                }
+            }
+            q
+        })
+        .collect()
+}
+
+/// Strain energy (J per unit motion) that each part and connector stores under the six
+/// rigid-body motions of the whole system (unit translations in m, unit rotations in rad about
+/// the origin): all should be round-off, except connectors to ground.
+pub fn rigid_body_check(model: &SystemModel, sys: &LinearSystem) -> Vec<(String, usize, f64)> {
+    let mut out = Vec::new();
+    for (c, q) in rigid_motions(model).iter().enumerate() {
+        for (p, b) in model.parts.iter().zip(&sys.blocks) {
+            let e = quad_block(&b.k, &q[b.offset..b.offset + b.k.nrows()]);
+            out.push((p.name.clone(), c, 0.5 * e.abs()));
+        }
+        for cn in &model.connectors {
+            let v: Vec<f64> = cn.dofs.iter().map(|&d| q[d]).collect();
+            out.push((cn.name.clone(), c, 0.5 * quad_block(&cn.k, &v).abs()));
+        }
+    }
+    out
 }

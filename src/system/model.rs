@@ -557,7 +557,7 @@ impl SystemModel {
     }
 
     fn build_connector(&self, t: &toml::Table, names: &HashMap<String, BodyRef>, variant: &str) -> anyhow::Result<Option<LinearElement>> {
-        const COMMON: [&str; 14] = ["name", "a", "b", "at", "axis", "x_axis", "variants", "linearize", "amplitude", "working_du", "working_dtheta", "preload", "b_more", "law"];
+        const COMMON: [&str; 14] = ["name", "a", "b", "at", "axis", "x_axis", "variants", "linearize", "amplitude", "working_du", "working_dtheta", "static_load", "b_more", "law"];
         let name = t.get("name").and_then(|v| v.as_str()).unwrap_or("?").to_string();
         let who = format!("connector '{name}'");
         let mut common_t = toml::Table::new();
@@ -629,11 +629,14 @@ impl SystemModel {
                         }
                         (Matrix6::from_diagonal(&nalgebra::Vector6::from(stiffness)), Matrix6::from_diagonal(&nalgebra::Vector6::from(damping)))
                     }
-                    SystemLaw::Tie { stiffness } => {
+                    SystemLaw::Tie { stiffness, rotational_stiffness } => {
                         if !(stiffness.is_finite() && stiffness > 0.0) {
                             return Err(self.file_err(format!("{who}: stiffness {stiffness} must be > 0 N/m")));
                         }
-                        let kr = stiffness * 1e-4;
+                        let kr = rotational_stiffness.unwrap_or(stiffness);
+                        if !(kr.is_finite() && kr > 0.0) {
+                            return Err(self.file_err(format!("{who}: rotational_stiffness {kr} must be > 0 N m/rad")));
+                        }
                         (Matrix6::from_diagonal(&nalgebra::Vector6::new(stiffness, stiffness, stiffness, kr, kr, kr)), Matrix6::zeros())
                     }
                     SystemLaw::SurfaceTie { .. } => unreachable!("handled above"),
@@ -650,8 +653,8 @@ impl SystemModel {
                     Some(o) => return Err(self.file_err(format!("{who}: linearize = \"{o}\": use \"tangent\" or \"secant\""))),
                 };
                 let mut at_state = RelativeState::at(Vector3::from(common.working_du.unwrap_or([0.0; 3])), Vector3::from(common.working_dtheta.unwrap_or([0.0; 3])));
-                if let Some(p) = common.preload {
-                    at_state.du = solve_preload(conn.as_ref(), Vector3::from(p), at_state.du).map_err(|e| self.file_err(format!("{who}: preload {p:?} N: {e}")))?;
+                if let Some(p) = common.static_load {
+                    at_state.du = solve_preload(conn.as_ref(), Vector3::from(p), at_state.du).map_err(|e| self.file_err(format!("{who}: static_load {p:?} N: {e}")))?;
                 }
                 let (k, c) = match &cs {
                     ConnectorSpec::Drive(p) => {
@@ -769,42 +772,118 @@ impl SystemModel {
         for s in &common.b_more {
             b.extend(nodes_of(s, "b_more")?);
         }
-        // Each node of a tied to its nearest node of b (the part's own DOFs rotate with it, so
-        // the spring is isotropic in system axes).
+        // Each node of a is tied to the point of b's surface nearest to it, interpolated from
+        // the closest nodes of b with weights that reproduce constant and linear fields in the
+        // local tangent plane. A spring between the node and that interpolated point is then
+        // free of any rigid-body motion (a node-to-node spring across a gap is not: it would
+        // resist rigid rotation of the whole machine).
+        const NEAR: usize = 6;
         let mut idx: HashMap<usize, usize> = HashMap::new();
-        let mut dofs = Vec::new();
-        let mut pairs = Vec::new();
-        for (xa, da) in &a {
-            let best = b.iter().map(|(xb, db)| ((xb - xa).norm(), db)).min_by(|x, y| x.0.total_cmp(&y.0));
-            if let Some((d, db)) = best {
-                if d <= max_distance {
-                    for k in 0..3 {
-                        for &dof in [da[k], db[k]].iter() {
-                            let next = idx.len();
-                            idx.entry(dof).or_insert_with(|| {
-                                dofs.push(dof);
-                                next
-                            });
-                        }
-                        pairs.push((idx[&da[k]], idx[&db[k]]));
-                    }
-                }
+        let mut dofs: Vec<usize> = Vec::new();
+        // Per tied node: blocks (first local DOF of a 3-group, 3x3 coefficient) of the relative
+        // displacement r = u_a - sum_i B_i u_i.
+        let mut rows: Vec<Vec<(usize, Matrix3<f64>)>> = Vec::new();
+        let mut slot3 = |d: [usize; 3], dofs: &mut Vec<usize>| -> usize {
+            let next = idx.len();
+            let first = *idx.entry(d[0]).or_insert_with(|| {
+                dofs.extend_from_slice(&d);
+                next
+            });
+            if first == next {
+                idx.insert(d[1], next + 1);
+                idx.insert(d[2], next + 2);
             }
+            first
+        };
+        for (xa, da) in &a {
+            let mut near: Vec<(f64, usize)> = b.iter().enumerate().map(|(i, (xb, _))| ((xb - xa).norm(), i)).collect();
+            near.sort_by(|x, y| x.0.total_cmp(&y.0));
+            near.truncate(NEAR);
+            if near.is_empty() || near[0].0 > max_distance {
+                continue;
+            }
+            let pts: Vec<Vector3<f64>> = near.iter().map(|&(_, i)| b[i].0).collect();
+            let Some((w, _)) = surface_weights(xa, &pts) else { continue };
+            // The point the weights actually interpolate (exactly, also on a curved patch).
+            let xp: Vector3<f64> = pts.iter().zip(&w).map(|(p, wi)| p * *wi).sum();
+            // Rotation of the patch from its nodes (least squares), so the gap g = x_a - x_p
+            // is carried rigidly: r is then zero for any rigid motion.
+            let c = pts.iter().sum::<Vector3<f64>>() / pts.len() as f64;
+            let mut am = Matrix3::zeros();
+            for q in &pts {
+                let d = q - c;
+                am += Matrix3::identity() * d.norm_squared() - d * d.transpose();
+            }
+            let Some(ainv) = am.try_inverse() else { continue };
+            let g = xa - xp;
+            let sg = skew(&g);
+            let mut row = vec![(slot3(*da, &mut dofs), Matrix3::identity())];
+            for (j, &(_, i)) in near.iter().enumerate() {
+                let ci = ainv * skew(&(pts[j] - c));
+                let bi = Matrix3::identity() * w[j] - sg * ci;
+                row.push((slot3(b[i].1, &mut dofs), -bi));
+            }
+            rows.push(row);
         }
-        if pairs.is_empty() {
+        let tied = rows.len();
+        if tied == 0 {
             return Err(self.file_err(format!("{who}: no node of '{}' lies within max_distance {max_distance} m of '{}'", common.a, common.b)));
         }
         let n = dofs.len();
         let mut k = faer::Mat::<f64>::zeros(n, n);
-        for (i, j) in pairs {
-            k[(i, i)] += stiffness;
-            k[(j, j)] += stiffness;
-            k[(i, j)] -= stiffness;
-            k[(j, i)] -= stiffness;
+        for row in &rows {
+            for &(i, ref pi) in row {
+                for &(j, ref pj) in row {
+                    let blk = pi.transpose() * pj * stiffness;
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            k[(i + r, j + c)] += blk[(r, c)];
+                        }
+                    }
+                }
+            }
         }
+        let npairs = tied;
         let at = a.iter().map(|p| p.0).sum::<Vector3<f64>>() / a.len() as f64;
-        Ok(LinearElement { name: common.name.clone(), law: "surface_tie".into(), dofs, k, c: faer::Mat::zeros(n, n), at })
+        Ok(LinearElement { name: common.name.clone(), law: format!("surface_tie ({npairs} of {} nodes tied)", a.len()), dofs, k, c: faer::Mat::zeros(n, n), at })
     }
+}
+
+/// Weights w (sum 1) of the points `p` whose combination is the projection x_p of `x` on
+/// their best-fit plane, with the smallest weighted norm sum w_i^2 d_i^2 (near points
+/// dominate); returns (w, x_p).
+fn surface_weights(x: &Vector3<f64>, p: &[Vector3<f64>]) -> Option<(Vec<f64>, Vector3<f64>)> {
+    let m = p.len();
+    if m < 3 {
+        return None;
+    }
+    let c = p.iter().sum::<Vector3<f64>>() / m as f64;
+    let mut cov = Matrix3::zeros();
+    for q in p {
+        let d = q - c;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&i, &j| eig.eigenvalues[j].total_cmp(&eig.eigenvalues[i]));
+    let (t1, t2) = (eig.eigenvectors.column(order[0]).into_owned(), eig.eigenvectors.column(order[1]).into_owned());
+    if eig.eigenvalues[order[1]] <= 1e-12 * eig.eigenvalues[order[0]].max(1e-300) {
+        return None;
+    }
+    // Constraints A w = b: sum w = 1, sum w (p - c).t = (x - c).t for t = t1, t2.
+    let a = nalgebra::DMatrix::from_fn(3, m, |r, j| match r {
+        0 => 1.0,
+        1 => (p[j] - c).dot(&t1),
+        _ => (p[j] - c).dot(&t2),
+    });
+    let bvec = nalgebra::DVector::from_vec(vec![1.0, (x - c).dot(&t1), (x - c).dot(&t2)]);
+    let s = nalgebra::DVector::from_fn(m, |j, _| 1.0 / ((p[j] - x).norm_squared().max(1e-18)));
+    let as_ = nalgebra::DMatrix::from_fn(3, m, |r, j| a[(r, j)] * s[j]);
+    let g = &as_ * a.transpose();
+    let y = g.lu().solve(&bvec)?;
+    let w = as_.transpose() * y;
+    let xp = c + t1 * (x - c).dot(&t1) + t2 * (x - c).dot(&t2);
+    Some((w.iter().copied().collect(), xp))
 }
 
 /// Working point of a connector under a static preload on body A: Newton on du.

@@ -273,9 +273,10 @@ pub struct ConnectorCommon {
     /// Working point: relative rotation (rad).
     #[serde(default)]
     pub working_dtheta: Option<[f64; 3]>,
-    /// Static preload force on a (N, connector frame): the working point is found from it.
+    /// Static load on a (N, connector frame): the working point (tangent at a static
+    /// preload) is found from it.
     #[serde(default)]
-    pub preload: Option<[f64; 3]>,
+    pub static_load: Option<[f64; 3]>,
     /// For `surface_tie`: further node interfaces of b's part joined with `b`.
     #[serde(default)]
     pub b_more: Vec<String>,
@@ -296,9 +297,12 @@ pub enum SystemLaw {
     },
     /// Rigid tie (penalty), e.g. a thread linearized as tied.
     Tie {
-        /// Penalty stiffness (N/m; rotations use stiffness * length^2 with length 0.01 m).
+        /// Penalty stiffness (N/m).
         #[serde(default = "tie_k")]
         stiffness: f64,
+        /// Rotational penalty stiffness (N m/rad), default the same number as `stiffness`.
+        #[serde(default)]
+        rotational_stiffness: Option<f64>,
     },
     /// Node-by-node tie of a `nodes` interface to the nearest nodes of other interfaces
     /// (contact linearized as closed and sticking).

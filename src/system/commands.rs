@@ -37,15 +37,22 @@ pub fn solve(path: &Path, opts: &SystemOptions, progress: &dyn Fn(&str)) -> anyh
     let t0 = std::time::Instant::now();
     let model = SystemModel::load(path, &opts.cache_dir, opts.variant.as_deref(), progress)?;
     let t1 = t0.elapsed().as_secs_f64();
+    let (sys, basis, [ta, tm]) = solve_loaded(&model, opts, progress)?;
+    Ok(Solved { model, sys, basis, timing_s: [t1, ta, tm] })
+}
+
+/// Assemble and solve the modes at rest of an already loaded model (variants and disabled
+/// connectors cost no reload). Returns the seconds for assembly and modes.
+pub fn solve_loaded(model: &SystemModel, opts: &SystemOptions, progress: &dyn Fn(&str)) -> anyhow::Result<(LinearSystem, ModalBasis, [f64; 2])> {
+    let t0 = std::time::Instant::now();
     progress("assembling the system");
     let ss = opts.stress_stiffening.unwrap_or(model.spec.analysis.stress_stiffening);
-    let sys = linear::assemble(&model, ss, &opts.without).map_err(|e| InputError::in_file(path, e.to_string()))?;
-    let t2 = t0.elapsed().as_secs_f64();
+    let sys = linear::assemble(model, ss, &opts.without).map_err(|e| InputError::in_file(&model.file, e.to_string()))?;
+    let t1 = t0.elapsed().as_secs_f64();
     progress("modes at rest");
     let n_modes = opts.modes.unwrap_or(model.spec.analysis.modes);
     let basis = linear::modal_basis(&sys, n_modes, model.spec.analysis.full_limit)?;
-    let t3 = t0.elapsed().as_secs_f64();
-    Ok(Solved { model, sys, basis, timing_s: [t1, t2 - t1, t3 - t2] })
+    Ok((sys, basis, [t1, t0.elapsed().as_secs_f64() - t1]))
 }
 
 /// Parse FROM:TO:N (rpm).
@@ -245,8 +252,8 @@ pub fn frf_command(
         pb.set_message(format!("without {w}"));
         let mut o = opts.clone();
         o.without.push(w.clone());
-        let s2 = solve(path, &o, &|_| {})?;
-        let h2 = linear::frf(&s2.model, &s2.basis, input, output, &freqs, omega, kind)?;
+        let (_, b2, _) = solve_loaded(&solved.model, &o, &|_| {})?;
+        let h2 = linear::frf(&solved.model, &b2, input, output, &freqs, omega, kind)?;
         curves.push((format!("without {w}"), h2));
     }
     pb.finish_and_clear();

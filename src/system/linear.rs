@@ -125,6 +125,10 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
             anyhow::bail!("connector '{d}' (to disable) is not a connector of the model");
         }
     }
+    // Connectors of other variants are left out like disabled ones.
+    let mut disable: Vec<String> = disable.to_vec();
+    disable.extend(model.connectors.iter().filter(|c| !c.in_variant(&model.variant)).map(|c| c.name.clone()));
+    let disable = &disable[..];
     let n = model.ndof;
     let mut tk = Vec::new();
     let mut tm = Vec::new();
@@ -416,8 +420,8 @@ pub fn rest_modes(model: &SystemModel, sys: &LinearSystem, basis: &ModalBasis) -
     let eye = Mat::<f64>::identity(basis.k.nrows(), basis.k.nrows());
     let cm = crate::complex_modes::complex_modes(eye.as_ref(), basis.c.as_ref(), basis.k.as_ref())?;
     let weights: Vec<Vec<f64>> = model.parts.iter().map(|p| lumped_node_mass(&p.mesh)).collect();
-    let mut out = Vec::new();
-    for (j, &f) in basis.frequencies_hz.iter().enumerate() {
+    use rayon::prelude::*;
+    let out: Vec<RestMode> = basis.frequencies_hz.par_iter().enumerate().map(|(j, &f)| {
         let v: Vec<f64> = (0..sys.n).map(|i| basis.phi[(i, j)]).collect();
         let mut strain = Vec::new();
         let mut kinetic = Vec::new();
@@ -504,8 +508,9 @@ pub fn rest_modes(model: &SystemModel, sys: &LinearSystem, basis: &ModalBasis) -
             .min_by(|a, b| (a.frequency_hz - f).abs().total_cmp(&(b.frequency_hz - f).abs()))
             .map(|m| m.damping_ratio)
             .unwrap_or(0.0);
-        out.push(RestMode { index: j + 1, frequency_hz: f, damping_ratio: zeta, kind: kind.into(), description, strain_energy: strain, kinetic_energy: kinetic });
-    }
+        let zeta = if rigid { 0.0 } else { zeta };
+        RestMode { index: j + 1, frequency_hz: f, damping_ratio: zeta, kind: kind.into(), description, strain_energy: strain, kinetic_energy: kinetic }
+    }).collect();
     Ok(out)
 }
 

@@ -119,6 +119,15 @@ pub struct LinearElement {
     pub c: faer::Mat<f64>,
     /// Location (system coordinates).
     pub at: Vector3<f64>,
+    /// Variants this connector belongs to (empty: all).
+    pub variants: Vec<String>,
+}
+
+impl LinearElement {
+    /// Whether the connector is part of `variant`.
+    pub fn in_variant(&self, variant: &str) -> bool {
+        self.variants.is_empty() || self.variants.iter().any(|v| v == variant)
+    }
 }
 
 /// A sensor as a row over system DOFs.
@@ -187,6 +196,8 @@ pub struct SystemModel {
     pub orders: Vec<Order>,
     /// Number of system DOFs.
     pub ndof: usize,
+    /// Active variant: connectors tagged with other variants are left out of the assembly.
+    pub variant: String,
 }
 
 fn err(file: &Path, msg: String) -> anyhow::Error {
@@ -424,9 +435,11 @@ impl SystemModel {
             reference,
             orders: Vec::new(),
             ndof,
+            variant: variant.clone(),
         };
         for t in &spec.connectors {
-            if let Some(c) = model.build_connector(t, &names, &variant)? {
+            if let Some(mut c) = model.build_connector(t, &names)? {
+                c.variants = t.get("variants").and_then(|v| v.as_array()).map(|a| a.iter().filter_map(|x| x.as_str().map(str::to_string)).collect()).unwrap_or_default();
                 model.connectors.push(c);
             }
         }
@@ -556,7 +569,7 @@ impl SystemModel {
         }
     }
 
-    fn build_connector(&self, t: &toml::Table, names: &HashMap<String, BodyRef>, variant: &str) -> anyhow::Result<Option<LinearElement>> {
+    fn build_connector(&self, t: &toml::Table, names: &HashMap<String, BodyRef>) -> anyhow::Result<Option<LinearElement>> {
         const COMMON: [&str; 14] = ["name", "a", "b", "at", "axis", "x_axis", "variants", "linearize", "amplitude", "working_du", "working_dtheta", "static_load", "b_more", "law"];
         let name = t.get("name").and_then(|v| v.as_str()).unwrap_or("?").to_string();
         let who = format!("connector '{name}'");
@@ -570,9 +583,6 @@ impl SystemModel {
             }
         }
         let common: ConnectorCommon = common_t.try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
-        if !common.variants.is_empty() && !common.variants.iter().any(|v| v == variant) {
-            return Ok(None);
-        }
         let law = law_t.get("law").and_then(|v| v.as_str()).ok_or_else(|| self.file_err(format!("{who}: missing field `law`")))?.to_string();
         let a = self.attachment(&common.a, names, &who, "a").or_else(|e| if law == "surface_tie" { Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() }) } else { Err(e) })?;
         let b = self.attachment(&common.b, names, &who, "b").or_else(|e| if law == "surface_tie" { Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() }) } else { Err(e) })?;
@@ -740,7 +750,7 @@ impl SystemModel {
         let cm = faer::Mat::from_fn(6, 6, |i, j| c[(i, j)]);
         let kk = lm.transpose() * &km * &lm;
         let cc = lm.transpose() * &cm * &lm;
-        LinearElement { name: name.into(), law: law.into(), dofs, k: kk, c: cc, at }
+        LinearElement { name: name.into(), law: law.into(), dofs, k: kk, c: cc, at, variants: Vec::new() }
     }
 
     fn surface_tie(&self, common: &ConnectorCommon, law_t: &toml::Table, names: &HashMap<String, BodyRef>, who: &str) -> anyhow::Result<LinearElement> {
@@ -845,7 +855,7 @@ impl SystemModel {
         }
         let npairs = tied;
         let at = a.iter().map(|p| p.0).sum::<Vector3<f64>>() / a.len() as f64;
-        Ok(LinearElement { name: common.name.clone(), law: format!("surface_tie ({npairs} of {} nodes tied)", a.len()), dofs, k, c: faer::Mat::zeros(n, n), at })
+        Ok(LinearElement { name: common.name.clone(), law: format!("surface_tie ({npairs} of {} nodes tied)", a.len()), dofs, k, c: faer::Mat::zeros(n, n), at, variants: Vec::new() })
     }
 }
 

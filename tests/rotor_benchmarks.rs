@@ -173,12 +173,25 @@ const FRISWELL_RAD_S: [[f64; 6]; 2] = [[86.66, 86.66, 274.31, 274.31, 716.79, 71
 /// Six lowest lateral branches of a Friswell 5.9.1 model against the reference; returns the
 /// worst relative error.
 fn friswell_campbell(m: &SystemModel, band: (f64, f64)) -> f64 {
+    friswell_campbell_whirl(m, band, false)
+}
+
+/// [`friswell_campbell`], and with `whirl` the whirl directions at 4000 rpm: by frequency
+/// backward, forward for each of the three pairs.
+fn friswell_campbell_whirl(m: &SystemModel, band: (f64, f64), whirl: bool) -> f64 {
     let (c, other) = campbell(m, &FRISWELL_RPM);
     let b = lowest_branches(&c, &other, 6);
     let mut worst: f64 = 0.0;
     for (k, want) in FRISWELL_RAD_S.iter().enumerate() {
         let got: Vec<f64> = sorted_at(&b, k).iter().map(|f| f * TAU).collect();
         worst = worst.max(compare_band(&format!("{} {:5} rpm (rad/s)", m.name, FRISWELL_RPM[k]), &got, want, band));
+    }
+    let top = FRISWELL_RPM.len() - 1;
+    if whirl {
+        let mut at_top: Vec<(f64, Whirl)> = b.iter().map(|x| (x.frequencies_hz[top], x.whirl[top])).collect();
+        at_top.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let whirls: Vec<Whirl> = at_top.iter().map(|x| x.1).collect();
+        assert_eq!(whirls, [Whirl::Backward, Whirl::Forward].repeat(3), "{at_top:?}");
     }
     worst
 }
@@ -297,4 +310,61 @@ fn friswell_591_rigid_disks_on_solid_shaft() {
     let m = load("friswell_591_rigid_disks");
     let worst = friswell_campbell(&m, (-0.005, 0.005));
     println!("Friswell rigid disks worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
+}
+
+/// Mesh mass (kg) of the whole part `name`.
+fn part_mass(m: &SystemModel, name: &str) -> f64 {
+    let p = m.parts.iter().find(|p| p.name == name).unwrap_or_else(|| panic!("part {name}"));
+    let mesh = &p.mesh;
+    let mut mass = 0.0;
+    for el in &mesh.elements {
+        let x: Vec<[f64; 3]> = el.nodes.iter().map(|&n| mesh.coords[n]).collect();
+        mass += rotorcms::fe::element::element_volume(el.kind, &x).expect("volume") * mesh.materials[el.material].density;
+    }
+    mass
+}
+
+/// Check the mesh mass of each disk part against the reference (0.5 %: the 16-sided mesh
+/// with quadratic, curved edges is exact up to the chordal error of the arcs).
+fn check_disk_masses(m: &SystemModel, want: &[(&str, f64)]) {
+    for &(name, w) in want {
+        let got = part_mass(m, name);
+        println!("{name}: mass {got:.4} kg vs {w} kg ({:+.3} %)", 100.0 * rel(got, w));
+        assert!(rel(got, w).abs() < 0.005, "{name}: mass {got} kg vs {w} kg");
+    }
+}
+
+/// SDLL124A with the disks as separate solid annulus parts (the acceptance build): a plain
+/// solid shaft, and each disk an elastic annulus (bore 0.1 m) tied at one point, as in the
+/// beam model: a `tie` joins the rbe3 on the disk's bore ring at mid-thickness to the rbe3 on
+/// the shaft's outer ring at the disk centre. The disks carry their true solid inertia but do
+/// not stiffen the shaft. Same reference values as [`sdll124a_lalanne_ferraris_three_disks`].
+///
+/// Tolerance 2 % on all four frequencies at all four speeds: what still separates the model
+/// from the reference is the disks' own elasticity (the beam's disks are rigid) and the 3D
+/// solid shaft against a Timoshenko beam (shear, Poisson effects, the rbe3 seats of bearings
+/// and disks, discretization).
+#[test]
+fn sdll124a_solid_disk_parts() {
+    let t0 = std::time::Instant::now();
+    let m = load("sdll124a_solid_disks");
+    check_disk_masses(&m, &[("disk_1", 14.58013), ("disk_2", 45.94579), ("disk_3", 55.13495)]);
+    let worst = sdll124a_campbell(&m, (-0.02, 0.02));
+    println!("SDLL124A solid disk parts worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
+}
+
+/// Friswell Ex. 5.9.1 with the disks as separate solid annulus parts, joined to a plain solid
+/// shaft as in [`sdll124a_solid_disk_parts`]: the acceptance build. Same reference values as
+/// [`friswell_591_two_disks`], and the whirl directions at 4000 rpm.
+///
+/// Tolerance 2 % on the six lowest lateral frequencies at 0 and 4000 rpm: what separates
+/// the model from the reference is the disks' own elasticity (the book's disks are rigid)
+/// and the 3D solid shaft against a Timoshenko beam with few elements.
+#[test]
+fn friswell_591_solid_disk_parts() {
+    let t0 = std::time::Instant::now();
+    let m = load("friswell_591_solid_disks");
+    check_disk_masses(&m, &[("disk_1", 32.589728), ("disk_2", 51.525261)]);
+    let worst = friswell_campbell_whirl(&m, (-0.02, 0.02), true);
+    println!("Friswell solid disk parts worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
 }

@@ -5,11 +5,16 @@
 //! rbe3 end faces as bearing seats (the beam references put their bearings on the end nodes;
 //! an rbe3 on the end face carries the mean motion of that section, which is what a beam node
 //! is), placed in a spinning frame and put on `law = "linear"` bearings, axially held at one
-//! end only; frequencies come from `linear::campbell`. Two builds per disk rotor:
-//! - disks as full-radius segments of the same solid: elastic, and they stiffen the shaft
-//!   over their thickness, so these run 1-4 % above the beams (one-sided band, see each test);
+//! end only; frequencies come from `linear::campbell`. Three builds per disk rotor:
+//! - solid disks as separate annulus parts (the acceptance build): each disk's bore is one
+//!   rbe2 hub, tied at one point to an rbe3 ring of a plain solid shaft at the disk centre, as
+//!   a beam model joins a disk at one node; elastic disks with their true inertia that do not
+//!   stiffen the shaft: within 2 % of the references;
+//! - "bonded disks": the disks as full-radius segments of the shaft solid, a physically
+//!   different rotor: the disks stiffen the shaft over their thickness, so these run 1-4 %
+//!   above the beams (one-sided band, see each test);
 //! - the references' rigid disks (rigid bodies) on the solid shaft: these must match the beams
-//!   closely, which shows that the offset of the first kind is the disks' stiffening.
+//!   closely, which shows that the offset of the bonded build is the disks' stiffening.
 //! Plus SDLL141A (plain shaft, analytic Timoshenko) and an analytic rigid rotor that checks the
 //! rigid-body gyroscopic terms alone. Reductions are cached under CARGO_TARGET_TMPDIR, so only
 //! the first run pays for them.
@@ -133,8 +138,10 @@ fn sdll124a_campbell(m: &SystemModel, band: (f64, f64)) -> f64 {
     worst
 }
 
-/// Lalanne & Ferraris 3-disk rotor, Code_Aster SDLL124A, disks as solid segments of the
-/// shaft. Reference (Hz): 0 rpm 60.6148, 63.026, 169.49, 185.563; 30000 rpm 54.112, 68.122,
+/// Lalanne & Ferraris 3-disk rotor, Code_Aster SDLL124A, "bonded disks" variant: the disks
+/// as full-radius segments of the shaft solid (a physically different rotor from the beam's:
+/// the disks stiffen the shaft; see [`sdll124a_solid_disk_parts`] for the acceptance build).
+/// Reference (Hz): 0 rpm 60.6148, 63.026, 169.49, 185.563; 30000 rpm 54.112, 68.122,
 /// 154.65, 196.0 (published); 10000 rpm 59.121, 64.349, 166.958, 187.522 and 20000 rpm 56.705,
 /// 66.265, 161.277, 191.501 (Timoshenko beam). Disks: m = 14.58013, 45.94579, 55.13495 kg.
 ///
@@ -196,8 +203,9 @@ fn friswell_campbell_whirl(m: &SystemModel, band: (f64, f64), whirl: bool) -> f6
     worst
 }
 
-/// Friswell, Penny, Garvey & Lees, Dynamics of Rotating Machines (2010), Example 5.9.1, disks as
-/// solid segments of the shaft. Reference (rad/s): 0 rpm 86.66 (x2), 274.31 (x2), 716.79 (x2);
+/// Friswell, Penny, Garvey & Lees, Dynamics of Rotating Machines (2010), Example 5.9.1,
+/// "bonded disks" variant: the disks as full-radius segments of the shaft solid (they stiffen
+/// the shaft; see [`friswell_591_solid_disk_parts`] for the acceptance build). Reference (rad/s): 0 rpm 86.66 (x2), 274.31 (x2), 716.79 (x2);
 /// 4000 rpm 85.39, 87.80, 251.78, 294.71, 600.18, 827.08.
 ///
 /// Tolerance: as for SDLL124A, the 2 % first aimed at is NOT met: the solid runs +2.65 % ..
@@ -343,7 +351,13 @@ fn check_disk_masses(m: &SystemModel, want: &[(&str, f64)]) {
 /// Tolerance 2 % on all four frequencies at all four speeds: what still separates the model
 /// from the reference is the disks' own elasticity (the beam's disks are rigid) and the 3D
 /// solid shaft against a Timoshenko beam (shear, Poisson effects, the rbe3 seats of bearings
-/// and disks, discretization).
+/// and disks, discretization). Measured: within 0.012 % at rest, worst -1.90 % (3rd mode,
+/// backward, at 30000 rpm; -0.78 % at 20000 rpm). The rigid-disk build on the same shaft gives
+/// -0.55 % there, so -1.35 % is the disks dishing under the gyroscopic moment, and it is
+/// converged: disks at 32 around x 12 radial x 4 axial give -1.93 %; disk fcut 10 kHz -1.92 %;
+/// ties 10x stiffer change every frequency by < 0.02 %. The hub matters: a single bore ring at
+/// mid-thickness lets the disk rock about that line (-10 % at 30000 rpm as rbe3 or rbe2), an
+/// rbe3 on the whole bore -5.6 %; the rbe2 bore hub is the beam model's rigid disk-to-node joint.
 #[test]
 fn sdll124a_solid_disk_parts() {
     let t0 = std::time::Instant::now();
@@ -359,7 +373,10 @@ fn sdll124a_solid_disk_parts() {
 ///
 /// Tolerance 2 % on the six lowest lateral frequencies at 0 and 4000 rpm: what separates
 /// the model from the reference is the disks' own elasticity (the book's disks are rigid)
-/// and the 3D solid shaft against a Timoshenko beam with few elements.
+/// and the 3D solid shaft against a Timoshenko beam with few elements. Measured: within
+/// 0.16 % at rest, worst -0.46 % (600.18 rad/s at 4000 rpm; rigid disks: -0.24 %); disks at
+/// 32 x 10..12 x 4 elements give -0.47 %. Bearing A carries a torsional spring (see the
+/// system file) because with the spin mode free the first backward branch is lost at speed.
 #[test]
 fn friswell_591_solid_disk_parts() {
     let t0 = std::time::Instant::now();

@@ -5,11 +5,16 @@
 //! rbe3 end faces as bearing seats (the beam references put their bearings on the end nodes;
 //! an rbe3 on the end face carries the mean motion of that section, which is what a beam node
 //! is), placed in a spinning frame and put on `law = "linear"` bearings, axially held at one
-//! end only; frequencies come from `linear::campbell`. Two builds per disk rotor:
-//! - disks as full-radius segments of the same solid: elastic, and they stiffen the shaft
-//!   over their thickness, so these run 1-4 % above the beams (one-sided band, see each test);
+//! end only; frequencies come from `linear::campbell`. Three builds per disk rotor:
+//! - solid disks as separate annulus parts (the acceptance build): each disk's bore is one
+//!   rbe2 hub, tied at one point to an rbe3 ring of a plain solid shaft at the disk centre, as
+//!   a beam model joins a disk at one node; elastic disks with their true inertia that do not
+//!   stiffen the shaft: within 2 % of the references;
+//! - "bonded disks": the disks as full-radius segments of the shaft solid, a physically
+//!   different rotor: the disks stiffen the shaft over their thickness, so these run 1-4 %
+//!   above the beams (one-sided band, see each test);
 //! - the references' rigid disks (rigid bodies) on the solid shaft: these must match the beams
-//!   closely, which shows that the offset of the first kind is the disks' stiffening.
+//!   closely, which shows that the offset of the bonded build is the disks' stiffening.
 //! Plus SDLL141A (plain shaft, analytic Timoshenko) and an analytic rigid rotor that checks the
 //! rigid-body gyroscopic terms alone. Reductions are cached under CARGO_TARGET_TMPDIR, so only
 //! the first run pays for them.
@@ -133,8 +138,10 @@ fn sdll124a_campbell(m: &SystemModel, band: (f64, f64)) -> f64 {
     worst
 }
 
-/// Lalanne & Ferraris 3-disk rotor, Code_Aster SDLL124A, disks as solid segments of the
-/// shaft. Reference (Hz): 0 rpm 60.6148, 63.026, 169.49, 185.563; 30000 rpm 54.112, 68.122,
+/// Lalanne & Ferraris 3-disk rotor, Code_Aster SDLL124A, "bonded disks" variant: the disks
+/// as full-radius segments of the shaft solid (a physically different rotor from the beam's:
+/// the disks stiffen the shaft; see [`sdll124a_solid_disk_parts`] for the acceptance build).
+/// Reference (Hz): 0 rpm 60.6148, 63.026, 169.49, 185.563; 30000 rpm 54.112, 68.122,
 /// 154.65, 196.0 (published); 10000 rpm 59.121, 64.349, 166.958, 187.522 and 20000 rpm 56.705,
 /// 66.265, 161.277, 191.501 (Timoshenko beam). Disks: m = 14.58013, 45.94579, 55.13495 kg.
 ///
@@ -173,6 +180,12 @@ const FRISWELL_RAD_S: [[f64; 6]; 2] = [[86.66, 86.66, 274.31, 274.31, 716.79, 71
 /// Six lowest lateral branches of a Friswell 5.9.1 model against the reference; returns the
 /// worst relative error.
 fn friswell_campbell(m: &SystemModel, band: (f64, f64)) -> f64 {
+    friswell_campbell_whirl(m, band, false)
+}
+
+/// [`friswell_campbell`], and with `whirl` the whirl directions at 4000 rpm: by frequency
+/// backward, forward for each of the three pairs.
+fn friswell_campbell_whirl(m: &SystemModel, band: (f64, f64), whirl: bool) -> f64 {
     let (c, other) = campbell(m, &FRISWELL_RPM);
     let b = lowest_branches(&c, &other, 6);
     let mut worst: f64 = 0.0;
@@ -180,11 +193,19 @@ fn friswell_campbell(m: &SystemModel, band: (f64, f64)) -> f64 {
         let got: Vec<f64> = sorted_at(&b, k).iter().map(|f| f * TAU).collect();
         worst = worst.max(compare_band(&format!("{} {:5} rpm (rad/s)", m.name, FRISWELL_RPM[k]), &got, want, band));
     }
+    let top = FRISWELL_RPM.len() - 1;
+    if whirl {
+        let mut at_top: Vec<(f64, Whirl)> = b.iter().map(|x| (x.frequencies_hz[top], x.whirl[top])).collect();
+        at_top.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let whirls: Vec<Whirl> = at_top.iter().map(|x| x.1).collect();
+        assert_eq!(whirls, [Whirl::Backward, Whirl::Forward].repeat(3), "{at_top:?}");
+    }
     worst
 }
 
-/// Friswell, Penny, Garvey & Lees, Dynamics of Rotating Machines (2010), Example 5.9.1, disks as
-/// solid segments of the shaft. Reference (rad/s): 0 rpm 86.66 (x2), 274.31 (x2), 716.79 (x2);
+/// Friswell, Penny, Garvey & Lees, Dynamics of Rotating Machines (2010), Example 5.9.1,
+/// "bonded disks" variant: the disks as full-radius segments of the shaft solid (they stiffen
+/// the shaft; see [`friswell_591_solid_disk_parts`] for the acceptance build). Reference (rad/s): 0 rpm 86.66 (x2), 274.31 (x2), 716.79 (x2);
 /// 4000 rpm 85.39, 87.80, 251.78, 294.71, 600.18, 827.08.
 ///
 /// Tolerance: as for SDLL124A, the 2 % first aimed at is NOT met: the solid runs +2.65 % ..
@@ -297,4 +318,70 @@ fn friswell_591_rigid_disks_on_solid_shaft() {
     let m = load("friswell_591_rigid_disks");
     let worst = friswell_campbell(&m, (-0.005, 0.005));
     println!("Friswell rigid disks worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
+}
+
+/// Mesh mass (kg) of the whole part `name`.
+fn part_mass(m: &SystemModel, name: &str) -> f64 {
+    let p = m.parts.iter().find(|p| p.name == name).unwrap_or_else(|| panic!("part {name}"));
+    let mesh = &p.mesh;
+    let mut mass = 0.0;
+    for el in &mesh.elements {
+        let x: Vec<[f64; 3]> = el.nodes.iter().map(|&n| mesh.coords[n]).collect();
+        mass += rotorcms::fe::element::element_volume(el.kind, &x).expect("volume") * mesh.materials[el.material].density;
+    }
+    mass
+}
+
+/// Check the mesh mass of each disk part against the reference (0.5 %: the 16-sided mesh
+/// with quadratic, curved edges is exact up to the chordal error of the arcs).
+fn check_disk_masses(m: &SystemModel, want: &[(&str, f64)]) {
+    for &(name, w) in want {
+        let got = part_mass(m, name);
+        println!("{name}: mass {got:.4} kg vs {w} kg ({:+.3} %)", 100.0 * rel(got, w));
+        assert!(rel(got, w).abs() < 0.005, "{name}: mass {got} kg vs {w} kg");
+    }
+}
+
+/// SDLL124A with the disks as separate solid annulus parts (the acceptance build): a plain
+/// solid shaft, and each disk an elastic annulus (bore 0.1 m) tied at one point, as in the
+/// beam model: a `tie` joins the rbe3 on the disk's bore ring at mid-thickness to the rbe3 on
+/// the shaft's outer ring at the disk centre. The disks carry their true solid inertia but do
+/// not stiffen the shaft. Same reference values as [`sdll124a_lalanne_ferraris_three_disks`].
+///
+/// Tolerance 2 % on all four frequencies at all four speeds: what still separates the model
+/// from the reference is the disks' own elasticity (the beam's disks are rigid) and the 3D
+/// solid shaft against a Timoshenko beam (shear, Poisson effects, the rbe3 seats of bearings
+/// and disks, discretization). Measured: within 0.012 % at rest, worst -1.90 % (3rd mode,
+/// backward, at 30000 rpm; -0.78 % at 20000 rpm). The rigid-disk build on the same shaft gives
+/// -0.55 % there, so -1.35 % is the disks dishing under the gyroscopic moment, and it is
+/// converged: disks at 32 around x 12 radial x 4 axial give -1.93 %; disk fcut 10 kHz -1.92 %;
+/// ties 10x stiffer change every frequency by < 0.02 %. The hub matters: a single bore ring at
+/// mid-thickness lets the disk rock about that line (-10 % at 30000 rpm as rbe3 or rbe2), an
+/// rbe3 on the whole bore -5.6 %; the rbe2 bore hub is the beam model's rigid disk-to-node joint.
+#[test]
+fn sdll124a_solid_disk_parts() {
+    let t0 = std::time::Instant::now();
+    let m = load("sdll124a_solid_disks");
+    check_disk_masses(&m, &[("disk_1", 14.58013), ("disk_2", 45.94579), ("disk_3", 55.13495)]);
+    let worst = sdll124a_campbell(&m, (-0.02, 0.02));
+    println!("SDLL124A solid disk parts worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
+}
+
+/// Friswell Ex. 5.9.1 with the disks as separate solid annulus parts, joined to a plain solid
+/// shaft as in [`sdll124a_solid_disk_parts`]: the acceptance build. Same reference values as
+/// [`friswell_591_two_disks`], and the whirl directions at 4000 rpm.
+///
+/// Tolerance 2 % on the six lowest lateral frequencies at 0 and 4000 rpm: what separates
+/// the model from the reference is the disks' own elasticity (the book's disks are rigid)
+/// and the 3D solid shaft against a Timoshenko beam with few elements. Measured: within
+/// 0.16 % at rest, worst -0.46 % (600.18 rad/s at 4000 rpm; rigid disks: -0.24 %); disks at
+/// 32 x 10..12 x 4 elements give -0.47 %. Bearing A carries a torsional spring (see the
+/// system file) because with the spin mode free the first backward branch is lost at speed.
+#[test]
+fn friswell_591_solid_disk_parts() {
+    let t0 = std::time::Instant::now();
+    let m = load("friswell_591_solid_disks");
+    check_disk_masses(&m, &[("disk_1", 32.589728), ("disk_2", 51.525261)]);
+    let worst = friswell_campbell_whirl(&m, (-0.02, 0.02), true);
+    println!("Friswell solid disk parts worst {:.3} %, {:.1} s", 100.0 * worst, t0.elapsed().as_secs_f64());
 }

@@ -677,7 +677,9 @@ pub fn campbell(model: &SystemModel, basis: &ModalBasis, speeds_rpm: &[f64], ref
             Whirl::Mixed
         }
     };
-    let fmin = 1e-3;
+    // Rigid-body pairs (lambda ~ 0, a Jordan block the dense solver splits into tiny
+    // complex pairs) are not branches.
+    let fmin = (1e-4 * f_max_hz).max(1e-3);
     let mut branches: Vec<CampbellMode> = Vec::new();
     let mut last: Vec<Vec<c64>> = Vec::new();
     for (si, &rpm) in speeds_rpm.iter().enumerate() {
@@ -866,19 +868,23 @@ pub fn rigid_motions(model: &SystemModel) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Strain energy (J per unit motion) that each part and connector stores under the six
-/// rigid-body motions of the whole system (unit translations in m, unit rotations in rad about
-/// the origin): all should be round-off, except connectors to ground.
+/// Strain energy that each part and connector stores under the six rigid-body motions of the
+/// whole system (unit translations in m, unit rotations in rad about the origin), relative to
+/// the cancellation-free scale sum |K_ii| q_i^2 of the same element: round-off (say < 1e-8)
+/// for everything that is not tied to ground, order one for connectors to ground.
 pub fn rigid_body_check(model: &SystemModel, sys: &LinearSystem) -> Vec<(String, usize, f64)> {
     let mut out = Vec::new();
     for (c, q) in rigid_motions(model).iter().enumerate() {
         for (p, b) in model.parts.iter().zip(&sys.blocks) {
-            let e = quad_block(&b.k, &q[b.offset..b.offset + b.k.nrows()]);
-            out.push((p.name.clone(), c, 0.5 * e.abs()));
+            let v = &q[b.offset..b.offset + b.k.nrows()];
+            let e = quad_block(&b.k, v);
+            let r: f64 = v.iter().enumerate().map(|(i, x)| b.k[(i, i)].abs() * x * x).sum();
+            out.push((p.name.clone(), c, if r > 0.0 { e.abs() / r } else { 0.0 }));
         }
         for cn in &model.connectors {
             let v: Vec<f64> = cn.dofs.iter().map(|&d| q[d]).collect();
-            out.push((cn.name.clone(), c, 0.5 * quad_block(&cn.k, &v).abs()));
+            let r: f64 = v.iter().enumerate().map(|(i, x)| cn.k[(i, i)].abs() * x * x).sum();
+            out.push((cn.name.clone(), c, if r > 0.0 { quad_block(&cn.k, &v).abs() / r } else { 0.0 }));
         }
     }
     out

@@ -7,7 +7,7 @@ fn main() -> anyhow::Result<()> {
     for c in &m.connectors { eprintln!("connector {} {} dofs {}", c.name, c.law, c.dofs.len()); }
     let ss = a.get(3).map(|s| s == "ss").unwrap_or(false);
     let sys = linear::assemble(&m, ss, &[])?;
-    for (n, c, e) in linear::rigid_body_check(&m, &sys) { if e > 1.0 { eprintln!("rigid check: {n} motion {c}: {e:.2e}"); } }
+    for (n, c, e) in linear::rigid_body_check(&m, &sys) { if e > 1e-8 { eprintln!("rigid check: {n} motion {c}: {e:.2e}"); } }
     let b = linear::modal_basis(&sys, m.spec.analysis.modes, m.spec.analysis.full_limit)?;
     eprintln!("basis {:.2}s", t0.elapsed().as_secs_f64());
     for r in linear::rest_modes(&m, &sys, &b)?.iter().take(12) { println!("{:9.3} {} {}", r.frequency_hz, r.kind, r.description); }

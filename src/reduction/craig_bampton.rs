@@ -195,6 +195,39 @@ fn project(a: &SparseColMat<usize, f64>, x: &Mat<f64>) -> Mat<f64> {
     sym_dense(&(x.transpose() * &ax))
 }
 
+/// X^T K X for the Craig-Bampton basis X = [Psi Phi] without the dense n x nr^2 product:
+/// K Psi vanishes on the interior rows (that is what makes Psi the constraint modes), so the
+/// Psi-columns of X^T K X are the boundary rows of K X, and only the Phi-columns need the
+/// interior rows (an n x nr x nm product).
+fn project_stiffness_cb(k: &SparseColMat<usize, f64>, x: &Mat<f64>, b_rows: &[usize], i_rows: &[usize], nb: usize) -> Mat<f64> {
+    let nr = x.ncols();
+    let nm = nr - nb;
+    let kx = k * x;
+    let mut kr = Mat::<f64>::zeros(nr, nr);
+    for (b, &f) in b_rows.iter().enumerate() {
+        for j in 0..nr {
+            kr[(b, j)] += kx[(f, j)];
+        }
+    }
+    if nm > 0 {
+        let xi = Mat::from_fn(i_rows.len(), nr, |r, j| x[(i_rows[r], j)]);
+        let kxi = Mat::from_fn(i_rows.len(), nm, |r, j| kx[(i_rows[r], nb + j)]);
+        let add = xi.transpose() * &kxi;
+        for i in 0..nr {
+            for j in 0..nm {
+                kr[(i, nb + j)] += add[(i, j)];
+            }
+        }
+        // Phi^T K Psi = 0 up to round-off; use the transpose of the block just computed.
+        for i in 0..nb {
+            for j in 0..nm {
+                kr[(nb + j, i)] = kr[(i, nb + j)];
+            }
+        }
+    }
+    sym_dense(&kr)
+}
+
 /// Rigid-body mass matrix R^T M R of the mesh (original numbering).
 pub fn full_rigid_mass(mesh: &Mesh, m: &SparseColMat<usize, f64>) -> [[f64; 6]; 6] {
     let r = rigid_fields(&mesh.coords);
@@ -301,7 +334,7 @@ pub fn reduce(
             x[(f, nb + j)] = phi[(i, j)];
         }
     }
-    let kr = project(&cp.k, &x);
+    let kr = project_stiffness_cb(&cp.k, &x, &b_order, &interior.full, nb);
     let mr = project(&cp.m, &x);
     // Recovery to mesh DOFs: u_orig = T (free -> coupled) X.
     let mut rec = Mat::<f64>::zeros(tr.n_orig, nr);

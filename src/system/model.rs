@@ -200,6 +200,30 @@ pub struct SystemModel {
     pub variant: String,
 }
 
+/// The table enclosing 1-based `line` of a TOML text, as "part 'shaft'" (its `name`) or
+/// "[analysis]", so parse errors name the entity as well as the line.
+fn table_context(text: &str, line: usize) -> Option<String> {
+    let lines: Vec<&str> = text.lines().collect();
+    let is_header = |l: &str| -> Option<String> {
+        let inner = l.trim().strip_prefix('[')?.trim_start_matches('[');
+        let key = inner.split(']').next()?.trim();
+        // Not a header: an array value continued on its own line, e.g. `[1.0, 2.0],`.
+        let ok = key.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+            && key.chars().all(|c| c.is_ascii_alphanumeric() || "_-.\"".contains(c));
+        ok.then(|| key.to_string())
+    };
+    let last = line.checked_sub(1)?.min(lines.len().checked_sub(1)?);
+    let (hi, key) = (0..=last).rev().find_map(|i| is_header(lines[i]).map(|k| (i, k)))?;
+    let name = lines[hi + 1..].iter().take_while(|l| is_header(l).is_none()).find_map(|l| {
+        let v = l.trim().strip_prefix("name")?.trim_start().strip_prefix('=')?.trim().strip_prefix('"')?;
+        v.split('"').next().map(str::to_string)
+    });
+    Some(match name {
+        Some(n) => format!("{key} '{n}'"),
+        None => format!("[{key}]"),
+    })
+}
+
 fn err(file: &Path, msg: String) -> anyhow::Error {
     InputError::in_file(file, msg).into()
 }
@@ -318,8 +342,13 @@ impl SystemModel {
     /// [`SystemModel::load`] from text; `path` names the file in errors and anchors relative paths.
     pub fn from_str(text: &str, path: &Path, cache_dir: &Path, variant: Option<&str>, progress: &dyn Fn(&str)) -> anyhow::Result<SystemModel> {
         let spec: SystemFile = toml::from_str(text).map_err(|e| {
-            let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1)).unwrap_or(0);
-            let msg = e.message().to_string();
+            // 1-based line of the span start (`lines().count()` is one short when the span
+            // starts a line, e.g. an unknown key).
+            let line = e.span().map(|s| text.get(..s.start).unwrap_or(text).matches('\n').count() + 1).unwrap_or(0);
+            let msg = match table_context(text, line) {
+                Some(who) => format!("{who}: {}", e.message()),
+                None => e.message().to_string(),
+            };
             if line > 0 { anyhow::Error::from(InputError::at_line(path, line, msg)) } else { err(path, msg) }
         })?;
         if spec.units != "SI" {
@@ -653,7 +682,14 @@ impl SystemModel {
                 }
             }
             _ => {
-                let cs: ConnectorSpec = law_t.clone().try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
+                let cs: ConnectorSpec = law_t.clone().try_into().map_err(|e: toml::de::Error| {
+                    // The nonlinear laws' list lacks the system-level ones: name them too.
+                    if e.message().contains("unknown variant") {
+                        self.file_err(format!("{who}: law: {}, or `linear`, `tie`, `surface_tie`", e.message()))
+                    } else {
+                        self.file_err(format!("{who}: {}", e.message()))
+                    }
+                })?;
                 let conn = cs.build(&name).map_err(|e| self.file_err(e))?;
                 let mode = match common.linearize.as_deref() {
                     None | Some("tangent") => Linearization::Tangent,

@@ -555,7 +555,11 @@ fn core_bit_sections_pins_and_sets() {
         + 3.0 * c.pins.width * c.pins.height * c.pins.length;
     let v = volume(&mesh);
     println!("core bit volume rel err {:.2e}", ((v - exact) / exact).abs());
-    assert!(((v - exact) / exact).abs() < 1e-5);
+    // Quadratic arcs miss the circle's area by O(dtheta^4): 3e-6 at 36 sectors, 1.6e-5 at the
+    // default 24 (15 degrees per element).
+    let sectors = c.n_circumferential as f64;
+    let tol = 1e-5 * (36.0 / sectors).powi(4).max(1.0) * 1.2;
+    assert!(((v - exact) / exact).abs() < tol, "volume error {:.2e} vs tolerance {tol:.2e}", ((v - exact) / exact).abs());
 }
 
 #[test]

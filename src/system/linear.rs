@@ -36,10 +36,12 @@ pub struct SpinTerm {
     pub body: String,
     /// Body spin speed per reference speed.
     pub ratio: f64,
-    /// Gyroscopic matrix for unit spin (term +Omega G q').
-    pub g: SparseColMat<usize, f64>,
-    /// Speed stiffening for unit spin squared (term +Omega^2 Kw q), when computed.
-    pub kw: Option<SparseColMat<usize, f64>>,
+    /// First system DOF of the body's block.
+    pub offset: usize,
+    /// Gyroscopic matrix for unit spin on the body's block (term +Omega G q').
+    pub g: Mat<f64>,
+    /// Speed stiffening for unit spin squared on the block (term +Omega^2 Kw q), when computed.
+    pub kw: Option<Mat<f64>>,
 }
 
 /// Assembled matrices of the system at the working point.
@@ -171,16 +173,11 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
                 let e = p.rot * Vector3::from(rot.spin_axis);
                 let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
                 let g = rotate_block(&rot.gyro_inertial.to_faer(), &groups, &p.rot);
-                let mut tg = Vec::new();
-                dense_triplets(&mut tg, p.offset, &g);
                 let kw = if stress_stiffening {
                     match rot.stress_stiffening(rot.spin_axis) {
                         Some(ks) => {
                             let kw = &ks - rot.convective.to_faer();
-                            let kw = rotate_block(&kw, &groups, &p.rot);
-                            let mut t = Vec::new();
-                            dense_triplets(&mut t, p.offset, &kw);
-                            Some(sparse(n, &t)?)
+                            Some(rotate_block(&kw, &groups, &p.rot))
                         }
                         None => {
                             eprintln!("warning: part '{}' has no stress stiffening (no frame interface in its recipe); spin stiffening left out", p.name);
@@ -190,7 +187,7 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
                 } else {
                     None
                 };
-                spin.push(SpinTerm { body: p.name.clone(), ratio, g: sparse(n, &tg)?, kw });
+                spin.push(SpinTerm { body: p.name.clone(), ratio, offset: p.offset, g, kw });
             } else {
                 anyhow::bail!("part '{}' spins but its superelement has no rotating-body terms", p.name);
             }
@@ -214,15 +211,8 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
             let jp = e.dot(&(r.inertia * e));
             let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
             let sk = super::model::skew(&e);
-            let mut tg = Vec::new();
-            for a in 0..3 {
-                for b in 0..3 {
-                    if sk[(a, b)] != 0.0 {
-                        tg.push(Triplet::new(o + 3 + a, o + 3 + b, -jp * sk[(a, b)]));
-                    }
-                }
-            }
-            spin.push(SpinTerm { body: r.name.clone(), ratio, g: sparse(n, &tg)?, kw: None });
+            let g = Mat::<f64>::from_fn(6, 6, |i, j| if i >= 3 && j >= 3 { -jp * sk[(i - 3, j - 3)] } else { 0.0 });
+            spin.push(SpinTerm { body: r.name.clone(), ratio, offset: o, g, kw: None });
         }
     }
     for pm in &model.point_masses {
@@ -327,8 +317,12 @@ pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> any
     }
     let k = project(&sys.k, &phi);
     let c = project(&sys.c, &phi);
-    let g = sys.spin.iter().map(|s| (s.ratio, project(&s.g, &phi))).collect();
-    let kw = sys.spin.iter().filter_map(|s| s.kw.as_ref().map(|k| (s.ratio, project(k, &phi)))).collect();
+    let pb = |off: usize, x: &Mat<f64>| {
+        let p = phi.subrows(off, x.nrows());
+        p.transpose() * (x * p)
+    };
+    let g = sys.spin.iter().map(|s| (s.ratio, pb(s.offset, &s.g))).collect();
+    let kw = sys.spin.iter().filter_map(|s| s.kw.as_ref().map(|k| (s.ratio, pb(s.offset, k)))).collect();
     Ok(ModalBasis { frequencies_hz: freqs, phi, k, c, g, kw, complete })
 }
 

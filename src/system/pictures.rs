@@ -37,6 +37,7 @@ pub fn plot_system_mode(model: &SystemModel, basis: &ModalBasis, mode: &RestMode
             u.extend_from_slice(&[d.x, d.y, d.z]);
         }
     }
-    let title = format!("{}: mode {} at rest, {:.1} Hz, {}", model.name, mode.index, mode.frequency_hz, mode.kind);
+    let strain: Vec<String> = mode.strain_energy.iter().take(2).map(|(n, v)| format!("{n} {:.0} %", 100.0 * v)).collect();
+    let title = format!("mode {} at rest, {:.1} Hz, {}: strain energy in {}", mode.index, mode.frequency_hz, mode.kind, strain.join(", "));
     crate::plot::mode_shape::plot_mode_shape(&mesh, &u, &title, path, 0.08)
 }

@@ -599,9 +599,9 @@ fn whirl_rows(model: &SystemModel) -> Vec<[Vec<(usize, f64)>; 3]> {
     out
 }
 
-/// Damped complex modes of the projected system at reference speed `omega_ref` (rad/s).
-pub fn modes_at_speed(basis: &ModalBasis, omega_ref: f64) -> anyhow::Result<Vec<crate::complex_modes::ComplexMode>> {
-    let m = basis.k.nrows();
+/// Projected damping-plus-gyroscopic and stiffness matrices at reference speed `omega_ref`
+/// (rad/s): `C + sum Omega_b G_b` and `K + sum Omega_b^2 Kw_b`.
+pub fn speed_matrices(basis: &ModalBasis, omega_ref: f64) -> (Mat<f64>, Mat<f64>) {
     let mut c = basis.c.clone();
     for (r, g) in &basis.g {
         c += g * faer::Scale(r * omega_ref);
@@ -610,6 +610,13 @@ pub fn modes_at_speed(basis: &ModalBasis, omega_ref: f64) -> anyhow::Result<Vec<
     for (r, kw) in &basis.kw {
         k += kw * faer::Scale((r * omega_ref).powi(2));
     }
+    (c, k)
+}
+
+/// Damped complex modes of the projected system at reference speed `omega_ref` (rad/s).
+pub fn modes_at_speed(basis: &ModalBasis, omega_ref: f64) -> anyhow::Result<Vec<crate::complex_modes::ComplexMode>> {
+    let m = basis.k.nrows();
+    let (c, k) = speed_matrices(basis, omega_ref);
     let eye = Mat::<f64>::identity(m, m);
     crate::complex_modes::complex_modes(eye.as_ref(), c.as_ref(), k.as_ref())
 }
@@ -790,14 +797,7 @@ pub fn frf(model: &SystemModel, basis: &ModalBasis, input: &str, output: &str, f
     let m = basis.phi.ncols();
     let proj = |row: &Vec<(usize, f64)>| -> Vec<f64> { (0..m).map(|j| row.iter().map(|&(d, c)| c * basis.phi[(d, j)]).sum()).collect() };
     let (bi, bo) = (proj(&si.row), proj(&so.row));
-    let mut c = basis.c.clone();
-    for (r, g) in &basis.g {
-        c += g * faer::Scale(r * omega_ref);
-    }
-    let mut k = basis.k.clone();
-    for (r, kw) in &basis.kw {
-        k += kw * faer::Scale((r * omega_ref).powi(2));
-    }
+    let (c, k) = speed_matrices(basis, omega_ref);
     let mut out = Vec::with_capacity(freqs_hz.len());
     for &f in freqs_hz {
         anyhow::ensure!(f.is_finite() && f >= 0.0, "FRF frequency {f} Hz must be >= 0");

@@ -752,6 +752,7 @@ impl SystemModel {
     }
 
     /// Element of a 6x6 law between two attachments at `at`, law frame `rc`.
+    #[allow(clippy::too_many_arguments)]
     fn element(&self, name: &str, law: &str, a: &Attachment, b: &Attachment, at: Vector3<f64>, rc: &Matrix3<f64>, k: &Matrix6<f64>, c: &Matrix6<f64>) -> LinearElement {
         // d = Rc^T [u_b(at) - u_a(at)] (6), u(at) = E u_node.
         let mut dofs = Vec::new();

@@ -374,8 +374,15 @@ impl SystemModel {
         let variant = variant.map(str::to_string).unwrap_or_else(|| spec.operating.variant.clone());
         let mut names: HashMap<String, BodyRef> = HashMap::new();
         let mut ndof = 0usize;
-        // Parts.
-        let mut parts = Vec::new();
+        // Parts: validated in order, then reduced or loaded from the cache in parallel (each
+        // part its own cache file; writes are atomic).
+        struct PartJob {
+            frame: Option<usize>,
+            recipe: PathBuf,
+            rot: Matrix3<f64>,
+            origin: Vector3<f64>,
+        }
+        let mut jobs = Vec::new();
         for (pi, p) in spec.parts.iter().enumerate() {
             if p.name == "ground" || names.insert(p.name.clone(), BodyRef::Part(pi)).is_some() {
                 return Err(err(path, format!("part '{}': name is used twice (or is 'ground')", p.name)));
@@ -395,37 +402,50 @@ impl SystemModel {
                     return Err(err(path, format!("part '{}': modal_damping {z} must lie in [0, 1)", p.name)));
                 }
             }
-            let t0 = std::time::Instant::now();
-            progress(&format!("part '{}': reducing or loading from the cache", p.name));
-            let opts = crate::reduction::command::ReduceOptions { cache_dir: cache_dir.to_path_buf(), ..Default::default() };
-            let input = crate::reduction::command::resolve_input(&recipe, &opts).map_err(|e| e.context(format!("part '{}' of {}", p.name, path.display())))?;
-            let warn = |w: &str| eprintln!("warning: part '{}': {w}", p.name);
-            let stage = |s: &str| progress(&format!("part '{}': {s}", p.name));
-            let (se, outcome, _) = crate::reduction::cache::cached_reduce(cache_dir, &input.name, &input.mesh, &input.interfaces, &input.settings, &warn, &stage)
-                .map_err(|e| e.context(format!("reducing part '{}' ({})", p.name, recipe.display())))?;
             let (prot, porg) = match frame {
                 None => (Matrix3::identity(), Vector3::zeros()),
                 Some(f) => (frames[f].rot, frames[f].origin),
             };
             let o = finite3(p.origin, path, &format!("part '{}': origin", p.name))?;
             let r = finite3(p.rotation, path, &format!("part '{}': rotation", p.name))?;
-            let rot = prot * crate::connectors::rotation_from_vector(&r);
-            let origin = porg + prot * o;
-            let n = se.k.nrows;
-            parts.push(PartBody {
-                name: p.name.clone(),
-                frame,
-                se,
-                mesh: input.mesh,
-                rot,
-                origin,
-                offset: ndof,
-                rayleigh: p.rayleigh,
-                modal_damping: p.modal_damping,
-                cache: format!("{outcome:?}").to_lowercase(),
-                time_s: t0.elapsed().as_secs_f64(),
-            });
-            ndof += n;
+            jobs.push(PartJob { frame, recipe, rot: prot * crate::connectors::rotation_from_vector(&r), origin: porg + prot * o });
+        }
+        if !jobs.is_empty() {
+            progress(&format!("reducing or loading {} parts from the cache", jobs.len()));
+        }
+        use rayon::prelude::*;
+        let built: Vec<anyhow::Result<PartBody>> = spec
+            .parts
+            .par_iter()
+            .zip(jobs.into_par_iter())
+            .map(|(p, job)| {
+                let t0 = std::time::Instant::now();
+                let opts = crate::reduction::command::ReduceOptions { cache_dir: cache_dir.to_path_buf(), ..Default::default() };
+                let input = crate::reduction::command::resolve_input(&job.recipe, &opts).map_err(|e| e.context(format!("part '{}' of {}", p.name, path.display())))?;
+                let warn = |w: &str| eprintln!("warning: part '{}': {w}", p.name);
+                let (se, outcome, _) = crate::reduction::cache::cached_reduce(cache_dir, &input.name, &input.mesh, &input.interfaces, &input.settings, &warn, &|_| {})
+                    .map_err(|e| e.context(format!("reducing part '{}' ({})", p.name, job.recipe.display())))?;
+                Ok(PartBody {
+                    name: p.name.clone(),
+                    frame: job.frame,
+                    se,
+                    mesh: input.mesh,
+                    rot: job.rot,
+                    origin: job.origin,
+                    offset: 0,
+                    rayleigh: p.rayleigh,
+                    modal_damping: p.modal_damping,
+                    cache: format!("{outcome:?}").to_lowercase(),
+                    time_s: t0.elapsed().as_secs_f64(),
+                })
+            })
+            .collect();
+        let mut parts = Vec::with_capacity(built.len());
+        for b in built {
+            let mut part = b?;
+            part.offset = ndof;
+            ndof += part.se.k.nrows;
+            parts.push(part);
         }
         // Rigid bodies.
         let mut rigid = Vec::new();

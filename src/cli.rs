@@ -202,6 +202,29 @@ pub enum Command {
         #[arg(long)]
         png: Option<PathBuf>,
     },
+    /// Linear run-up in the system's modal coordinates (commanded speed ramp, imbalance and
+    /// tumble loads): time histories, order analysis, waterfall, orbit, runup.json.
+    Runup {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Start speed of the reference rotor (rpm), default the model's speed range start.
+        #[arg(long)]
+        from: Option<f64>,
+        /// End speed (rpm), default the model's speed range end.
+        #[arg(long)]
+        to: Option<f64>,
+        /// Ramp duration (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// Time step (s), default 1 / (20 f_max).
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Output directory.
+        #[arg(long, default_value = "runup")]
+        out: PathBuf,
+        #[command(flatten)]
+        sys: SystemArgs,
+    },
     /// Generate a part from its TOML definition and write it as .inp, .vtu or a .png picture.
     Mesh {
         /// Part definition (.toml).
@@ -332,6 +355,13 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         }
         Command::Frf { system, input, output, kind, fmax, points, rpm, compare_without, sys, json, png } => {
             crate::system::commands::frf_command(&system, &sys.options(), &input, &output, &kind, fmax, points, rpm, &compare_without, json.as_deref(), png.as_deref())
+        }
+        Command::Runup { system, from, to, duration, dt, out, sys } => {
+            let solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
+            let opts = crate::system::runup::RunupOptions { from_rpm: from, to_rpm: to, duration_s: duration, dt, ..Default::default() };
+            let s = crate::system::runup::run_runup(&solved, &opts, &out)?;
+            println!("{}", crate::system::runup::format_summary(&s));
+            Ok(())
         }
         Command::Modal { mesh, modes, fmax, material, c3d20r_mass, json, vtu, png } => {
             let mat = material_arg(&material)?;

@@ -6,6 +6,7 @@ pub mod commands;
 pub mod linear;
 pub mod model;
 pub mod pictures;
+pub mod runup;
 pub mod spec;
 
 pub use model::SystemModel;

@@ -160,6 +160,9 @@ pub struct RunupSummary {
     pub loads: Vec<LoadInfo>,
     /// Order peaks of every sensor.
     pub order_peaks: Vec<OrderPeak>,
+    /// Forward and backward whirl order peaks of the lateral sensor pair (sensor named
+    /// "x+iy forward" / "x+iy backward"): radius of the circular whirl component.
+    pub whirl_order_peaks: Vec<OrderPeak>,
     /// Files written.
     pub files: Vec<String>,
     /// Units.
@@ -459,6 +462,9 @@ pub fn simulate(s: &Solved, opts: &RunupOptions) -> anyhow::Result<RunupResult> 
     io.formulation = Formulation::ChungHulbert;
     io.record_every = 0;
     io.record_states = false;
+    // The step is linear: a fresh factorization solves it in one iteration (the second only
+    // confirms); a reused one would be off by the change of Omega G over the step.
+    io.newton.reuse_factorization = false;
     let zeros = vec![0.0; m];
     let mut integ = Integrator::new(&mut prob, io, 0.0, &zeros, &zeros, None)?;
     let mut sensors: Vec<Vec<f64>> = vec![vec![0.0]; rows.len()];
@@ -498,6 +504,7 @@ pub fn simulate(s: &Solved, opts: &RunupOptions) -> anyhow::Result<RunupResult> 
         integration_s: res.stats.wall_seconds,
         loads: info,
         order_peaks: Vec::new(),
+        whirl_order_peaks: Vec::new(),
         files: Vec::new(),
         units: "SI: time s, speed 1/min, angle rad, sensor readings m".into(),
     };
@@ -541,6 +548,49 @@ pub fn order_peaks(x: &[f64], dt: f64, rpm: &[f64], orders: &[(String, f64)]) ->
         })
         .collect();
     Ok((table, peaks))
+}
+
+/// Whirl order tracking with the known rotor angle: the forward (`sign` = -1) or backward
+/// (+1) circular component of order `k` of the orbit x + i y, |<(x + i y) e^{sign i k theta}>|
+/// with a Hann-weighted average over a block of `block` samples centred where the reference
+/// rpm crosses each value of `rpm_grid`. Returns (rpm, radius) of the blocks that fit.
+pub fn whirl_order(x: &[f64], y: &[f64], theta_ref: &[f64], rpm: &[f64], dt: f64, k: f64, sign: f64, rpm_grid: &[f64], block: usize) -> Vec<(f64, f64)> {
+    let n = x.len().min(y.len()).min(theta_ref.len()).min(rpm.len());
+    let w: Vec<f64> = (0..block).map(|i| 0.5 - 0.5 * (TAU * (i as f64 + 0.5) / block as f64).cos()).collect();
+    let ws: f64 = w.iter().sum();
+    let mut out = Vec::new();
+    for (r, t) in rpm_grid.iter().zip(crate::signal::order::track_instants(&rpm[..n], dt, rpm_grid)) {
+        let Some(t) = t else { continue };
+        let c = (t / dt).round() as i64 - (block / 2) as i64;
+        if c < 0 || c as usize + block > n {
+            continue;
+        }
+        let c = c as usize;
+        let mut acc = c64::new(0.0, 0.0);
+        for i in 0..block {
+            let (sn, cs) = (sign * k * theta_ref[c + i]).sin_cos();
+            acc += c64::new(x[c + i], y[c + i]) * c64::new(cs, sn) * w[i];
+        }
+        out.push((*r, acc.norm() / ws));
+    }
+    out
+}
+
+/// Peak of a sampled curve, the abscissa refined by a parabola through the top three points.
+fn curve_peak(c: &[(f64, f64)]) -> (f64, f64) {
+    let Some((i, &(r, p))) = c.iter().enumerate().filter(|(_, v)| v.1.is_finite()).max_by(|a, b| a.1 .1.total_cmp(&b.1 .1)) else {
+        return (f64::NAN, f64::NAN);
+    };
+    let mut x = r;
+    if i > 0 && i + 1 < c.len() {
+        let (y0, y2) = (c[i - 1].1, c[i + 1].1);
+        let den = y0 - 2.0 * p + y2;
+        if den < 0.0 {
+            let d = (0.5 * (y0 - y2) / den).clamp(-1.0, 1.0);
+            x += d * 0.5 * (c[i + 1].0 - c[i - 1].0);
+        }
+    }
+    (p, x)
 }
 
 /// The sensor pair (x, y) at one point, orthogonal and lateral, with x cross y along the
@@ -611,6 +661,18 @@ pub fn write_outputs(solved: &Solved, opts: &RunupOptions, res: &RunupResult, ou
                 primary_table = Some(table);
             }
         }
+        if let Some((ix, iy)) = orbit_pair(model) {
+            let (a, b) = (rpm[0], rpm[rpm.len() - 1]);
+            let grid = crate::signal::order::rpm_grid(a, b, ((b - a).abs() / 280.0).max(1.0))?;
+            for (label, k) in &orders {
+                for (sign, what) in [(-1.0, "forward"), (1.0, "backward")] {
+                    let c = whirl_order(&res.sensors[ix], &res.sensors[iy], &res.theta_ref, rpm, dt, *k, sign, &grid, order_block(dt));
+                    let (p, r) = curve_peak(&c);
+                    let sensor = format!("{}+i{} {what}", res.sensor_names[ix], res.sensor_names[iy]);
+                    summary.whirl_order_peaks.push(OrderPeak { label: label.clone(), order: *k, sensor, peak_amplitude: p, peak_rpm: r, unit: "m".into() });
+                }
+            }
+        }
         if opts.plots {
             let name = &res.sensor_names[primary];
             if let Some(t) = &primary_table {
@@ -679,6 +741,9 @@ pub fn format_summary(s: &RunupSummary) -> String {
     }
     for p in &s.order_peaks {
         t += &format!("  {:<10} order {:<6.3} {:<12} peak {:.3e} {} at {:.0} rpm\n", p.label, p.order, p.sensor, p.peak_amplitude, p.unit, p.peak_rpm);
+    }
+    for p in &s.whirl_order_peaks {
+        t += &format!("  {:<10} order {:<6.3} {:<24} peak {:.3e} {} at {:.0} rpm\n", p.label, p.order, p.sensor, p.peak_amplitude, p.unit, p.peak_rpm);
     }
     for f in &s.files {
         t += &format!("  wrote {f}\n");

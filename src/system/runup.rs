@@ -678,7 +678,10 @@ pub fn write_outputs(solved: &Solved, opts: &RunupOptions, res: &RunupResult, ou
             if let Some(t) = &primary_table {
                 if !t.rpm.is_empty() {
                     let p = out.join("orders.png");
-                    crate::plot::signal_plots::plot_orders(t, &[], true, "m", &format!("{}: orders of {name} (linear run-up)", model.name), &p)?;
+                    // Legend: orders to 3 decimals (the ratios carry the tilt's cos phi).
+                    let mut shown = t.clone();
+                    shown.orders.iter_mut().for_each(|k| *k = (*k * 1000.0).round() / 1000.0);
+                    crate::plot::signal_plots::plot_orders(&shown, &[], true, "m", &format!("{}: orders of {name} (linear run-up)", model.name), &p)?;
                     summary.files.push(p.display().to_string());
                 }
             }
@@ -686,7 +689,7 @@ pub fn write_outputs(solved: &Solved, opts: &RunupOptions, res: &RunupResult, ou
             let step = ((b - a).abs() / 140.0).max(1.0);
             let wf = crate::signal::waterfall(&res.sensors[primary][..n_ramp], dt, rpm, a, b, step, order_block(dt), crate::signal::window::Window::Hann, Some(model.spec.analysis.f_max_hz))?;
             if !wf.rpm.is_empty() {
-                let ks: Vec<f64> = orders.iter().map(|o| o.1).collect();
+                let ks: Vec<f64> = orders.iter().map(|o| (o.1 * 1000.0).round() / 1000.0).collect();
                 let p = out.join("waterfall.png");
                 crate::plot::signal_plots::plot_waterfall(&wf, &ks, 60.0, "m", &format!("{}: waterfall of {name}", model.name), &p)?;
                 summary.files.push(p.display().to_string());

@@ -226,7 +226,7 @@ fn body_inertia(s: &Solved, rigid: &[Vec<f64>], body: BodyRef) -> Option<(f64, V
             let mt: Vec<Mat<f64>> = (0..6).map(|c| &b.m * field(c)).collect();
             let dot = |a: usize, bm: &Mat<f64>| (0..nr).map(|i| rigid[a][off + i] * bm[(i, 0)]).sum::<f64>();
             let mass = dot(0, &mt[0]);
-            if !(mass > 0.0) {
+            if mass.is_nan() || mass <= 0.0 {
                 return None;
             }
             // t_y.M r_z = m c_x, t_z.M r_x = m c_y, t_x.M r_y = m c_z.
@@ -472,7 +472,7 @@ pub fn simulate(s: &Solved, opts: &RunupOptions) -> anyhow::Result<RunupResult> 
     let mut last_z = zeros.clone();
     let res = integ.run_with_observer(&mut prob, &mut |st| {
         step += 1;
-        if step % decim == 0 {
+        if step.is_multiple_of(decim) {
             for (y, r) in sensors.iter_mut().zip(&rows) {
                 y.push(r.iter().zip(&st.q).map(|(a, b)| a * b).sum());
             }
@@ -554,6 +554,7 @@ pub fn order_peaks(x: &[f64], dt: f64, rpm: &[f64], orders: &[(String, f64)]) ->
 /// (+1) circular component of order `k` of the orbit x + i y, |<(x + i y) e^{sign i k theta}>|
 /// with a Hann-weighted average over a block of `block` samples centred where the reference
 /// rpm crosses each value of `rpm_grid`. Returns (rpm, radius) of the blocks that fit.
+#[allow(clippy::too_many_arguments)]
 pub fn whirl_order(x: &[f64], y: &[f64], theta_ref: &[f64], rpm: &[f64], dt: f64, k: f64, sign: f64, rpm_grid: &[f64], block: usize) -> Vec<(f64, f64)> {
     let n = x.len().min(y.len()).min(theta_ref.len()).min(rpm.len());
     let w: Vec<f64> = (0..block).map(|i| 0.5 - 0.5 * (TAU * (i as f64 + 0.5) / block as f64).cos()).collect();

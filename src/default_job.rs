@@ -34,7 +34,7 @@ pub fn run() -> anyhow::Result<()> {
     println!("rotorcms default study: {} (representative data, SI units)", file.display());
     let opts = SystemOptions { cache_dir: cache.clone(), ..Default::default() };
     let pb = crate::cli::stage_spinner();
-    const N: usize = 5;
+    const N: usize = 6;
     stage(&pb, 1, N, "reducing parts (superelement cache) and assembling");
     let mut solved = solve(&file, &opts, &|s| stage(&pb, 1, N, s))?;
     let model = &solved.model;
@@ -163,7 +163,12 @@ pub fn run() -> anyhow::Result<()> {
     if !mac.is_empty() && !mac[0].is_empty() {
         crate::plot::mac_matrix::plot_mac_matrix(&mac, &lab(&modes, &ih), &lab(&modes_stand, &is), "hand-held modes", "stand modes", "MAC of the system modes: hand-held vs on the stand", &mpng)?;
     }
+    stage(&pb, 6, N, "linear run-up over the speed range (imbalance and tumble)");
+    let run_dir = out.join("runup");
+    let runup = crate::system::runup::run_runup(&solved, &crate::system::runup::RunupOptions::default(), &run_dir)?;
     pb.finish_and_clear();
+    println!("\n== linear run-up ({}) ==", run_dir.display());
+    print!("{}", crate::system::runup::format_summary(&runup));
     let summary = serde_json::json!({
         "model": model.name,
         "file": file.display().to_string(),
@@ -175,6 +180,7 @@ pub fn run() -> anyhow::Result<()> {
         "critical_speeds_forward": camp.critical_speeds.iter().filter(|k| k.whirl == linear::Whirl::Forward && k.in_speed_range).collect::<Vec<_>>(),
         "speed_range_rpm": model.spec.operating.speed_range_rpm,
         "frf_tip": {"hand": {"peak": ph, "at_hz": pfh, "shaft_mode_hz": fh, "damping_ratio": zh}, "no_hand": {"peak": pf, "at_hz": pff, "shaft_mode_hz": ff, "damping_ratio": zf}},
+        "runup": runup,
         "stand_modes": modes_stand.iter().filter(|m| m.frequency_hz <= fmax).collect::<Vec<_>>(),
         "timing_s": {"load_and_reduce": solved.timing_s[0], "assembly": solved.timing_s[1], "modes": solved.timing_s[2], "campbell_100_speeds": campbell_s, "total": t_all.elapsed().as_secs_f64()},
         "pictures": {"campbell": cpng.display().to_string(), "frf": fpng.display().to_string(), "frf_zoom": fzoom.display().to_string(), "mac": mpng.display().to_string(), "mode_shapes": pictures},
@@ -189,6 +195,7 @@ pub fn run() -> anyhow::Result<()> {
     for q in &pictures {
         println!("  {q}  mode shape");
     }
+    println!("  {}/  run-up: orders.png, waterfall.png, orbit.png, rpm.png, runup.csv, runup.json", run_dir.display());
     println!("  {}  everything above as numbers", p.display());
     println!("default study done in {:.1} s", t_all.elapsed().as_secs_f64());
     Ok(())

@@ -29,7 +29,7 @@ fn cb_errors(kind: CouplingKind, n: usize) -> Vec<f64> {
         "block",
         &mesh,
         &itf,
-        &ReductionSettings { modes: ModeSelection::Count(n), clamp_nodes: clamp.clone(), frame_interface: None, spin_axis: None },
+        &ReductionSettings { modes: ModeSelection::Count(n), clamp_nodes: clamp.clone(), frame_interface: None, spin_axis: None, residual_vectors: vec![] },
         &|_| {},
     )
     .expect("reduction");
@@ -88,7 +88,7 @@ fn mass_properties_and_static_response_are_exact() {
         "block",
         &mesh,
         &itf,
-        &ReductionSettings { modes: ModeSelection::Count(8), clamp_nodes: vec![], frame_interface: None, spin_axis: None },
+        &ReductionSettings { modes: ModeSelection::Count(8), clamp_nodes: vec![], frame_interface: None, spin_axis: None, residual_vectors: vec![] },
         &|_| {},
     )
     .unwrap();
@@ -139,4 +139,86 @@ fn mass_properties_and_static_response_are_exact() {
         umax = umax.max(full_u.abs());
     }
     assert!(worst < 1e-8 * umax, "static tip displacement differs by {:.2e} of {umax:.2e}", worst / umax);
+}
+
+/// Residual vectors make the static response to interior body loads exact: with every boundary
+/// DOF held, the reduced solution under uniform gravity and under the centrifugal load of unit
+/// spin equals the full mesh's interior solution (to solver round-off), although only four
+/// fixed-interface modes are kept.
+#[test]
+fn residual_vectors_make_body_load_statics_exact() {
+    let mesh = block();
+    let face0 = nodes_at_x(&mesh, 0.0);
+    let face4 = nodes_at_x(&mesh, 4.0);
+    let itf = vec![
+        Interface { name: "root".into(), kind: CouplingKind::Rbe3, nodes: face0 },
+        Interface { name: "tip".into(), kind: CouplingKind::Nodes, nodes: face4 },
+    ];
+    let settings = ReductionSettings {
+        modes: ModeSelection::Count(4),
+        clamp_nodes: vec![],
+        frame_interface: None,
+        spin_axis: None,
+        residual_vectors: vec!["gravity_z".into(), "centrifugal".into()],
+    };
+    let se = reduce("block", &mesh, &itf, &settings, &|_| {}).unwrap();
+    assert_eq!(se.n_modal, 6, "4 modes + 2 residual vectors");
+    let cp = coupled_problem(&mesh, &itf, &[]).unwrap();
+    let rot = se.rotating.as_ref().unwrap();
+    let (p, e) = (rot.spin_point, rot.spin_axis);
+    let nn = mesh.node_count();
+    let fields: Vec<Vec<f64>> = vec![
+        (0..3 * nn).map(|i| if i % 3 == 2 { 1.0 } else { 0.0 }).collect(),
+        (0..3 * nn)
+            .map(|i| {
+                let x = mesh.coords[i / 3];
+                let r = [x[0] - p[0], x[1] - p[1], x[2] - p[2]];
+                let er = e[0] * r[0] + e[1] * r[1] + e[2] * r[2];
+                r[i % 3] - e[i % 3] * er
+            })
+            .collect(),
+    ];
+    // Full: every boundary DOF of the coupled problem held.
+    let mut held = vec![false; cp.free.len()];
+    for i in &cp.transform.interfaces {
+        for &d in &i.dofs {
+            let f = cp.free.local[d];
+            if f != usize::MAX {
+                held[f] = true;
+            }
+        }
+    }
+    let sub = rotorcms::dof_partition::DofSubset::from_mask(&held.iter().map(|h| !h).collect::<Vec<_>>());
+    let kff = rotorcms::dof_partition::sub_block(&cp.k, &sub, &sub);
+    let sym = rotorcms::eigen::factor::SymbolicFactor::analyze(kff.symbolic()).unwrap();
+    let fac = rotorcms::eigen::factor::SymFactor::cholesky(&sym, kff.as_ref()).unwrap();
+    let rec = se.recovery.to_faer();
+    let modal: Vec<usize> = (0..se.k.nrows).filter(|j| !se.interfaces.iter().any(|i| i.dofs.contains(j))).collect();
+    for (name, a) in ["gravity_z", "centrifugal"].iter().zip(&fields) {
+        let am = faer::MatRef::from_column_major_slice(a, a.len(), 1);
+        let f_orig = &cp.m_orig * am;
+        let f_orig: Vec<f64> = (0..a.len()).map(|i| f_orig[(i, 0)]).collect();
+        let f_new = cp.transform.reduce_load(&f_orig);
+        let mut rhs = faer::Mat::from_fn(sub.len(), 1, |i, _| f_new[cp.free.full[sub.full[i]]]);
+        fac.solve_in_place(rhs.as_mut());
+        let mut u_new = vec![0.0; cp.transform.n_new];
+        for i in 0..sub.len() {
+            u_new[cp.free.full[sub.full[i]]] = rhs[(i, 0)];
+        }
+        let u_full = cp.transform.expand(&u_new);
+        // Reduced: boundary held, modal coordinates solve K_mm q = R_m^T f.
+        let fr: Vec<f64> = modal.iter().map(|&j| (0..a.len()).map(|i| rec[(i, j)] * f_orig[i]).sum()).collect();
+        let kmm = faer::Mat::from_fn(modal.len(), modal.len(), |i, j| se.k.get(modal[i], modal[j]));
+        let b = faer::Mat::from_fn(modal.len(), 1, |i, _| fr[i]);
+        use faer::linalg::solvers::Solve;
+        let q = kmm.as_ref().llt(faer::Side::Lower).unwrap().solve(&b);
+        let (mut worst, mut umax) = (0.0f64, 0.0f64);
+        for i in 0..a.len() {
+            let ur: f64 = modal.iter().enumerate().map(|(k, &j)| rec[(i, j)] * q[(k, 0)]).sum();
+            worst = worst.max((ur - u_full[i]).abs());
+            umax = umax.max(u_full[i].abs());
+        }
+        println!("{name}: max |u_red - u_full| / max |u| = {:.2e}", worst / umax);
+        assert!(worst < 1e-8 * umax, "{name}: {:.3e} of {:.3e}", worst, umax);
+    }
 }

@@ -16,7 +16,7 @@ fn setup() -> (rotorcms::mesh::Mesh, Vec<Interface>, ReductionSettings) {
         Interface { name: "root".into(), kind: CouplingKind::Rbe3, nodes: root },
         Interface { name: "tip".into(), kind: CouplingKind::Rbe3, nodes: tip },
     ];
-    (mesh, itf, ReductionSettings { modes: ModeSelection::Count(6), clamp_nodes: vec![], frame_interface: None, spin_axis: None })
+    (mesh, itf, ReductionSettings { modes: ModeSelection::Count(6), clamp_nodes: vec![], frame_interface: None, spin_axis: None, residual_vectors: vec![] })
 }
 
 fn tmpdir(tag: &str) -> std::path::PathBuf {

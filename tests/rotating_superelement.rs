@@ -66,7 +66,7 @@ fn spinning_tube_reduced_matches_full_mesh() {
         Interface { name: "seat_a".into(), kind: CouplingKind::Rbe3, nodes: set(&mesh, "END_Z0") },
         Interface { name: "seat_b".into(), kind: CouplingKind::Rbe3, nodes: set(&mesh, "END_Z1") },
     ];
-    let se = reduce("t", &mesh, &itf, &ReductionSettings { modes: ModeSelection::Count(40), clamp_nodes: vec![], frame_interface: None, spin_axis: None }, &|_| {}).unwrap();
+    let se = reduce("t", &mesh, &itf, &ReductionSettings { modes: ModeSelection::Count(40), clamp_nodes: vec![], frame_interface: None, spin_axis: None, residual_vectors: vec![] }, &|_| {}).unwrap();
     let inv = compute(&se, &mesh, &itf, Some("seat_a")).unwrap();
     let e = [0.0, 0.0, 1.0];
     // Reduced, frame condition: seat_a reference DOFs held (their columns dropped).
@@ -124,7 +124,7 @@ fn rigid_disk_rotor_matches_rigid_rotor_formula() {
         Interface { name: "a".into(), kind: CouplingKind::Rbe3, nodes: set(&mesh, "END_Z0") },
         Interface { name: "b".into(), kind: CouplingKind::Rbe3, nodes: set(&mesh, "END_Z1") },
     ];
-    let se = reduce("disk", &mesh, &itf, &ReductionSettings { modes: ModeSelection::Count(4), clamp_nodes: vec![], frame_interface: None, spin_axis: None }, &|_| {}).unwrap();
+    let se = reduce("disk", &mesh, &itf, &ReductionSettings { modes: ModeSelection::Count(4), clamp_nodes: vec![], frame_interface: None, spin_axis: None, residual_vectors: vec![] }, &|_| {}).unwrap();
     // The centrifugal prestress matters for a rigid body too: it supplies the second-order
     // terms of the finite rotation (same order as spin softening). Frame 'a' only holds the
     // self-equilibrated load.

@@ -165,7 +165,7 @@ pub fn resolve_input(path: &Path, opts: &ReduceOptions) -> anyhow::Result<Resolv
             return Err(InputError::in_file(path, format!("frame interface '{f}' must be an rbe3 or rbe2 interface of the part")).into());
         }
     }
-    Ok(ResolvedInput { name, mesh: loaded.mesh, interfaces, settings: ReductionSettings { modes, clamp_nodes, frame_interface, spin_axis: red.spin() }, clamp_name })
+    Ok(ResolvedInput { name, mesh: loaded.mesh, interfaces, settings: ReductionSettings { modes, clamp_nodes, frame_interface, spin_axis: red.spin(), residual_vectors: red.residual_vectors.clone() }, clamp_name })
 }
 
 /// Reduced vs full frequencies: elastic modes below fcut/2 (at least 6, at most 30).

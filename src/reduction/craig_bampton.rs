@@ -42,6 +42,11 @@ pub struct ReductionSettings {
     /// moment of inertia through the centre of mass (the symmetry axis of a rotor).
     #[serde(default)]
     pub spin_axis: Option<([f64; 3], [f64; 3])>,
+    /// Residual vectors for interior loads, appended to the fixed-interface modes:
+    /// "centrifugal" (unit spin about the spin axis), "gravity_x", "gravity_y", "gravity_z"
+    /// (uniform unit acceleration).
+    #[serde(default)]
+    pub residual_vectors: Vec<String>,
 }
 
 /// Mass properties from the consistent mass matrix: exact for the discretized body.
@@ -228,6 +233,86 @@ fn project_stiffness_cb(k: &SparseColMat<usize, f64>, x: &Mat<f64>, b_rows: &[us
     sym_dense(&kr)
 }
 
+/// Static responses of the interior (interfaces held) to the requested body loads,
+/// M-orthogonalized against the fixed-interface modes and among themselves, unit modal mass,
+/// appended to the modes with their Rayleigh frequencies. With them the reduced model
+/// reproduces the static response to those loads exactly.
+#[allow(clippy::too_many_arguments)]
+fn add_residual_vectors(
+    mesh: &Mesh,
+    cp: &CoupledProblem,
+    interior: &DofSubset,
+    fac: &SymFactor,
+    k_ii: &SparseColMat<usize, f64>,
+    m_ii: &SparseColMat<usize, f64>,
+    mut phi: Mat<f64>,
+    mut freqs: Vec<f64>,
+    settings: &ReductionSettings,
+) -> anyhow::Result<(Mat<f64>, Vec<f64>)> {
+    let mass = MassProperties::from_rigid_mass(full_rigid_mass(mesh, &cp.m_orig));
+    let (p, e) = super::rotating::spin_axis_of(&mass, settings.spin_axis)?;
+    let ni = interior.len();
+    for name in &settings.residual_vectors {
+        let f_orig: Vec<f64> = match name.as_str() {
+            "centrifugal" => {
+                let w = [e[0] * e[0], e[1] * e[1], e[2] * e[2], e[0] * e[1], e[0] * e[2], e[1] * e[2]];
+                let mut f = vec![0.0; 3 * mesh.node_count()];
+                for (k, wk) in w.iter().enumerate() {
+                    if *wk != 0.0 {
+                        let fk = super::rotating::unit_centrifugal_load(mesh, &cp.m_orig, k);
+                        f.iter_mut().zip(&fk).for_each(|(a, b)| *a += wk * b);
+                    }
+                }
+                // The unit products act about the origin; the spin axis passes through p:
+                // subtract the uniform part (I - e e^T) p of the acceleration field.
+                let ep = e[0] * p[0] + e[1] * p[1] + e[2] * p[2];
+                let ap = [p[0] - e[0] * ep, p[1] - e[1] * ep, p[2] - e[2] * ep];
+                let a: Vec<f64> = (0..3 * mesh.node_count()).map(|i| ap[i % 3]).collect();
+                let am = faer::MatRef::from_column_major_slice(&a, a.len(), 1);
+                let fa = &cp.m_orig * am;
+                f.iter_mut().enumerate().for_each(|(i, x)| *x -= fa[(i, 0)]);
+                f
+            }
+            g @ ("gravity_x" | "gravity_y" | "gravity_z") => {
+                let d = match g {
+                    "gravity_x" => 0,
+                    "gravity_y" => 1,
+                    _ => 2,
+                };
+                let a: Vec<f64> = (0..3 * mesh.node_count()).map(|i| if i % 3 == d { 1.0 } else { 0.0 }).collect();
+                let am = faer::MatRef::from_column_major_slice(&a, a.len(), 1);
+                let f = &cp.m_orig * am;
+                (0..a.len()).map(|i| f[(i, 0)]).collect()
+            }
+            other => anyhow::bail!("residual vector '{other}': use centrifugal, gravity_x, gravity_y or gravity_z"),
+        };
+        let f_new = cp.transform.reduce_load(&f_orig);
+        let mut x = Mat::<f64>::from_fn(ni, 1, |i, _| f_new[cp.free.full[interior.full[i]]]);
+        fac.solve_in_place(x.as_mut());
+        // Two passes of M-orthogonalization against the basis so far.
+        for _ in 0..2 {
+            let mx = m_ii * &x;
+            let c = phi.transpose() * &mx;
+            x -= &phi * &c;
+        }
+        let mx = m_ii * &x;
+        let mm: f64 = (0..ni).map(|i| x[(i, 0)] * mx[(i, 0)]).sum();
+        let xx: f64 = (0..ni).map(|i| x[(i, 0)] * x[(i, 0)]).sum();
+        if !(mm > 1e-24 * xx.max(1e-300)) {
+            continue; // already in the span of the modes
+        }
+        x *= faer::Scale(1.0 / mm.sqrt());
+        let kx = k_ii * &x;
+        let kk: f64 = (0..ni).map(|i| x[(i, 0)] * kx[(i, 0)]).sum();
+        let mut grown = Mat::<f64>::zeros(ni, phi.ncols() + 1);
+        grown.subcols_mut(0, phi.ncols()).copy_from(&phi);
+        grown.col_mut(phi.ncols()).copy_from(x.col(0));
+        phi = grown;
+        freqs.push(crate::eigen::lanczos::lambda_to_hz(kk));
+    }
+    Ok((phi, freqs))
+}
+
 /// Rigid-body mass matrix R^T M R of the mesh (original numbering).
 pub fn full_rigid_mass(mesh: &Mesh, m: &SparseColMat<usize, f64>) -> [[f64; 6]; 6] {
     let r = rigid_fields(&mesh.coords);
@@ -317,6 +402,12 @@ pub fn reduce(
             keep = sol.frequencies_hz.iter().take_while(|&&x| x <= f).count();
         }
         (sol.vectors.subcols(0, keep).to_owned(), sol.frequencies_hz[..keep].to_vec())
+    };
+    let (phi, freqs) = if settings.residual_vectors.is_empty() {
+        (phi, freqs)
+    } else {
+        progress("residual vectors");
+        add_residual_vectors(mesh, &cp, &interior, &fac, &k_ii, &m_ii, phi, freqs, settings)?
     };
     let nm = phi.ncols();
     let nr = nb + nm;

@@ -85,6 +85,9 @@ pub struct ReductionSpec {
     /// A point on the spin axis, m (default: the centre of mass).
     #[serde(default)]
     pub spin_point: Option<[f64; 3]>,
+    /// Residual vectors for interior loads: "centrifugal", "gravity_x", "gravity_y", "gravity_z".
+    #[serde(default)]
+    pub residual_vectors: Vec<String>,
 }
 
 impl ReductionSpec {

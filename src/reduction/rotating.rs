@@ -167,7 +167,7 @@ pub fn full_operators(ms: &SparseColMat<usize, f64>, e: [f64; 3]) -> (SparseColM
 
 /// Centrifugal load (mesh DOFs) of unit product `k` (xx, yy, zz, xy, xz, yz):
 /// f = M (W x - tr(W) x) ... sign: the inertial force -rho omega x (omega x x) = rho (|w|^2 x - w (w.x)).
-fn unit_centrifugal_load(mesh: &Mesh, m: &SparseColMat<usize, f64>, k: usize) -> Vec<f64> {
+pub(crate) fn unit_centrifugal_load(mesh: &Mesh, m: &SparseColMat<usize, f64>, k: usize) -> Vec<f64> {
     let (a, b) = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)][k];
     let mut w = [[0.0; 3]; 3];
     w[a][b] = 1.0;

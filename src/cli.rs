@@ -202,6 +202,20 @@ pub enum Command {
         #[arg(long)]
         png: Option<PathBuf>,
     },
+    /// Parameter study on a system file: variants in parallel, resumable results, CSV, plots.
+    Study {
+        /// Study file (.toml).
+        study: PathBuf,
+        /// Results folder (default plots/study_<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Variants solved at the same time (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Cache directory of superelements.
+        #[arg(long, default_value = "reductions/cache")]
+        cache: PathBuf,
+    },
     /// Generate a part from its TOML definition and write it as .inp, .vtu or a .png picture.
     Mesh {
         /// Part definition (.toml).
@@ -324,6 +338,7 @@ fn name_file(path: &Path) -> impl Fn(anyhow::Error) -> anyhow::Error + '_ {
 
 fn dispatch(cmd: Command) -> anyhow::Result<()> {
     match cmd {
+        Command::Study { study, out, threads, cache } => crate::study::study_command(&study, out.as_deref(), threads, &cache).map(|_| ()),
         Command::Modes { system, sys, json, png } => {
             crate::system::commands::modes_command(&system, &sys.options(), json.as_deref(), png.as_deref()).map(|_| ())
         }

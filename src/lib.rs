@@ -21,6 +21,7 @@ pub use error::InputError;
 pub mod ema;
 pub mod signal;
 pub mod system;
+pub mod study;
 pub mod connectors;
 pub mod dynamics;
 pub mod updating;

@@ -1,0 +1,176 @@
+//! Applying parameter values to the system file as a TOML tree: `SECTION.NAME.FIELD[i]` for
+//! the named tables (`connector`, `part`, `rigid_body`, `frame`, `imbalance`, `sensor`,
+//! `order`), `SECTION.FIELD[i]` for plain tables (`operating`, `analysis`).
+//!
+//! Editing the tree (rather than the resolved model) keeps every check of the system file
+//! in force for each variant, and the serialized text is loaded with the original path so
+//! relative recipe paths still resolve.
+
+use super::spec::ParamValue;
+use crate::error::InputError;
+
+/// A parsed parameter path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldPath {
+    /// Top-level key of the system file.
+    pub section: String,
+    /// Entry name for arrays of tables.
+    pub entry: Option<String>,
+    /// Field.
+    pub field: String,
+    /// Array index.
+    pub index: Option<usize>,
+}
+
+const NAMED: &[&str] = &["connector", "part", "rigid_body", "frame", "imbalance", "sensor", "order"];
+const PLAIN: &[&str] = &["operating", "analysis"];
+
+/// Parse `connector.hand_arm.stiffness[1]` and the like.
+pub fn parse_path(p: &str) -> Result<FieldPath, String> {
+    let segs: Vec<&str> = p.split('.').collect();
+    let (section, entry, last) = match segs.as_slice() {
+        [s, n, f] if NAMED.contains(s) => (s.to_string(), Some(n.to_string()), *f),
+        [s, f] if PLAIN.contains(s) => (s.to_string(), None, *f),
+        [s, ..] if NAMED.contains(s) => return Err(format!("expected {s}.NAME.FIELD")),
+        [s, ..] if PLAIN.contains(s) => return Err(format!("expected {s}.FIELD")),
+        [s, ..] => return Err(format!("unknown section '{s}' (use one of {NAMED:?} as SECTION.NAME.FIELD, or {PLAIN:?} as SECTION.FIELD)")),
+        [] => return Err("empty path".into()),
+    };
+    let (field, index) = match last.split_once('[') {
+        None => (last.to_string(), None),
+        Some((f, rest)) => {
+            let i = rest.strip_suffix(']').and_then(|s| s.trim().parse::<usize>().ok()).ok_or_else(|| format!("bad index in '{last}' (expected FIELD[i], i >= 0)"))?;
+            (f.to_string(), Some(i))
+        }
+    };
+    if field.is_empty() || ["name", "law", "a", "b", "recipe", "parent", "frame", "body", "point", "rotor", "reference", "variant", "relative_to"].contains(&field.as_str()) {
+        return Err(format!("field '{field}' cannot be varied (only numbers and number arrays)"));
+    }
+    Ok(FieldPath { section, entry, field, index })
+}
+
+fn to_toml(x: f64, like: Option<&toml::Value>) -> toml::Value {
+    // Integer fields (e.g. analysis.modes) stay integers when the value is integral.
+    if matches!(like, Some(toml::Value::Integer(_))) && x.fract() == 0.0 && x.abs() < 9e15 {
+        toml::Value::Integer(x as i64)
+    } else {
+        toml::Value::Float(x)
+    }
+}
+
+fn as_num(v: &toml::Value) -> Option<f64> {
+    match v {
+        toml::Value::Float(x) => Some(*x),
+        toml::Value::Integer(i) => Some(*i as f64),
+        _ => None,
+    }
+}
+
+/// Set (or, with `scale`, multiply) the field at `path` in the system tree. Errors say what
+/// is missing, e.g. "no connector 'handarm' (the file has [...])".
+pub fn apply(root: &mut toml::Table, fp: &FieldPath, value: &ParamValue, scale: bool) -> Result<(), String> {
+    let table: &mut toml::Table = match &fp.entry {
+        None => match root.get_mut(&fp.section) {
+            Some(toml::Value::Table(t)) => t,
+            _ => return Err(format!("the system file has no [{}] table", fp.section)),
+        },
+        Some(name) => {
+            let arr = match root.get_mut(&fp.section) {
+                Some(toml::Value::Array(a)) => a,
+                _ => return Err(format!("no {} '{name}' (the system file has no [[{}]])", fp.section, fp.section)),
+            };
+            let names: Vec<String> = arr.iter().filter_map(|v| v.get("name").and_then(|n| n.as_str()).map(str::to_string)).collect();
+            match arr.iter_mut().find(|v| v.get("name").and_then(|n| n.as_str()) == Some(name.as_str())).and_then(|v| v.as_table_mut()) {
+                Some(t) => t,
+                None => return Err(format!("no {} '{name}' (the file has {names:?})", fp.section)),
+            }
+        }
+    };
+    let f = &fp.field;
+    match (fp.index, value) {
+        (Some(i), ParamValue::Num(x)) => {
+            let arr = match table.get_mut(f) {
+                Some(toml::Value::Array(a)) => a,
+                Some(_) => return Err(format!("'{f}' is not an array")),
+                None => return Err(format!("'{f}' is not set in the system file (an index needs an existing array)")),
+            };
+            let n = arr.len();
+            let slot = arr.get_mut(i).ok_or_else(|| format!("index {i} out of range: '{f}' has {n} entries"))?;
+            let old = as_num(slot).ok_or_else(|| format!("'{f}[{i}]' is not a number"))?;
+            let new = if scale { old * x } else { *x };
+            *slot = to_toml(new, Some(slot));
+        }
+        (Some(_), ParamValue::Array(_)) => return Err(format!("'{f}[i]' takes a number, not a list")),
+        (None, ParamValue::Num(x)) => match table.get_mut(f) {
+            Some(toml::Value::Array(a)) if scale => {
+                for (j, slot) in a.iter_mut().enumerate() {
+                    let old = as_num(slot).ok_or_else(|| format!("'{f}[{j}]' is not a number"))?;
+                    *slot = to_toml(old * x, Some(slot));
+                }
+            }
+            Some(toml::Value::Array(_)) => return Err(format!("'{f}' is an array: give a list per value, an index '{f}[i]', or scale = true")),
+            Some(slot) => {
+                let old = as_num(slot).ok_or_else(|| format!("'{f}' is not a number"))?;
+                let new = if scale { old * x } else { *x };
+                *slot = to_toml(new, Some(slot));
+            }
+            None if scale => return Err(format!("'{f}' is not set in the system file, so it cannot be scaled")),
+            // Absent fields with defaults (e.g. a frame's speed_ratio) may be set; a typo is
+            // caught by the system file's own check of unknown keys.
+            None => {
+                table.insert(f.clone(), toml::Value::Float(*x));
+            }
+        },
+        (None, ParamValue::Array(v)) => {
+            let old = table.get(f).cloned();
+            let new: Vec<toml::Value> = match (&old, scale) {
+                (Some(toml::Value::Array(a)), true) => {
+                    if a.len() != v.len() {
+                        return Err(format!("'{f}' has {} entries, the scale list {}", a.len(), v.len()));
+                    }
+                    a.iter().zip(v).map(|(o, s)| as_num(o).map(|x| to_toml(x * s, Some(o))).ok_or_else(|| format!("'{f}' holds non-numbers"))).collect::<Result<_, _>>()?
+                }
+                (_, true) => return Err(format!("'{f}' is not an array in the system file, so it cannot be scaled by a list")),
+                // Tables (e.g. a bearing's load-deflection points) may change length.
+                (Some(toml::Value::Array(_)), false) => v.iter().map(|x| toml::Value::Float(*x)).collect(),
+                (Some(_), false) => return Err(format!("'{f}' is a number, not an array")),
+                (None, false) => v.iter().map(|x| toml::Value::Float(*x)).collect(),
+            };
+            table.insert(f.clone(), toml::Value::Array(new));
+        }
+    }
+    Ok(())
+}
+
+/// The system text of one variant: every parameter applied to `base`, with errors naming the
+/// parameter (1-based) and its path.
+pub fn variant_text(base: &toml::Table, paths: &[(String, FieldPath, bool)], values: &[ParamValue]) -> anyhow::Result<String> {
+    let mut t = base.clone();
+    for (k, ((p, fp, scale), v)) in paths.iter().zip(values).enumerate() {
+        apply(&mut t, fp, v, *scale).map_err(|m| InputError::Entity(format!("parameter {}: path '{p}': {m}", k + 1)))?;
+    }
+    Ok(toml::to_string(&t)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_and_edits() {
+        let mut t: toml::Table = toml::from_str("[operating]\nspeed_range_rpm = [0.0, 10.0]\n[[connector]]\nname = \"c\"\nstiffness = [1.0, 2.0]\n[[frame]]\nname = \"f\"\n").unwrap();
+        apply(&mut t, &parse_path("connector.c.stiffness[1]").unwrap(), &ParamValue::Num(5.0), false).unwrap();
+        apply(&mut t, &parse_path("connector.c.stiffness").unwrap(), &ParamValue::Num(2.0), true).unwrap();
+        apply(&mut t, &parse_path("frame.f.speed_ratio").unwrap(), &ParamValue::Num(0.5), false).unwrap();
+        apply(&mut t, &parse_path("operating.speed_range_rpm[1]").unwrap(), &ParamValue::Num(20.0), false).unwrap();
+        assert_eq!(t["connector"][0]["stiffness"].as_array().unwrap().iter().map(|v| v.as_float().unwrap()).collect::<Vec<_>>(), vec![2.0, 10.0]);
+        assert_eq!(t["frame"][0]["speed_ratio"].as_float(), Some(0.5));
+        assert_eq!(t["operating"]["speed_range_rpm"][1].as_float(), Some(20.0));
+        let err = apply(&mut t, &parse_path("connector.x.stiffness").unwrap(), &ParamValue::Num(1.0), false).unwrap_err();
+        assert!(err.contains("no connector 'x'"), "{err}");
+        let err = apply(&mut t, &parse_path("connector.c.stiffness[9]").unwrap(), &ParamValue::Num(1.0), false).unwrap_err();
+        assert!(err.contains("has 2 entries"), "{err}");
+        assert!(parse_path("bogus.x").unwrap_err().contains("unknown section"));
+        assert!(parse_path("connector.c.name").is_err());
+    }
+}

@@ -214,26 +214,42 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
         pb.println(format!("resuming: {resumed} of {} variants already in {}", prep.variants.len(), jsonl.display()));
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.threads.max(1)).build()?;
-    let fresh: Vec<Result<VariantResult, (usize, String)>> = pool.install(|| {
-        use rayon::prelude::*;
-        todo.par_iter()
-            .map(|v| {
+    let one_variant = |v: &Variant| -> Result<VariantResult, (usize, anyhow::Error)> {
                 let tv = std::time::Instant::now();
                 // One thread per variant: the same arithmetic for any --threads.
-                let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().map_err(|e| (v.index, e.to_string()))?;
-                let outs = one.install(|| prep.evaluate(v, &opts.cache_dir)).map_err(|e| (v.index, format!("{e:#}")))?;
+                let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().map_err(|e| (v.index, anyhow::Error::from(e)))?;
+                let outs = one.install(|| prep.evaluate(v, &opts.cache_dir)).map_err(|e| (v.index, e))?;
                 let r = VariantResult { index: v.index, values: v.values.clone(), outputs: outs, seconds: tv.elapsed().as_secs_f64() };
                 let line = jsonl_line(&r, &prep.study) + "\n";
                 if let Ok(mut f) = file.lock() {
                     // One write per line; a crash leaves at most a partial last line.
-                    f.write_all(line.as_bytes()).and_then(|_| f.flush()).map_err(|e| (v.index, format!("{}: {e}", jsonl.display())))?;
+                    f.write_all(line.as_bytes()).and_then(|_| f.flush()).map_err(|e| (v.index, anyhow::anyhow!("{}: {e}", jsonl.display())))?;
                 }
                 pb.inc(1);
                 pb.set_message(format!("variant {} in {:.1} s", v.index, r.seconds));
                 Ok(r)
-            })
-            .collect()
+    };
+    // The first variant alone: it fills the superelement cache (parameters never change a
+    // part's reduction), so parallel variants only read it and never reduce the same part
+    // twice at once.
+    let mut fresh: Vec<Result<VariantResult, (usize, anyhow::Error)>> = Vec::new();
+    if let Some(first) = todo.first() {
+        pb.set_message("first variant (fills the superelement cache)");
+        match pool.install(|| one_variant(first)) {
+            Ok(r) => fresh.push(Ok(r)),
+            // A bad output or model error would fail every variant: stop at once, with
+            // the error as it is (an input error keeps its exit code).
+            Err((i, e)) => {
+                pb.finish_and_clear();
+                return Err(e.context(format!("study {}: variant {i}", prep.study.file.display())));
+            }
+        }
+    }
+    let rest: Vec<Result<VariantResult, (usize, anyhow::Error)>> = pool.install(|| {
+        use rayon::prelude::*;
+        todo.par_iter().skip(1).map(|v| one_variant(v)).collect()
     });
+    fresh.extend(rest);
     pb.finish_and_clear();
     let mut all = done;
     let mut failed = Vec::new();
@@ -244,7 +260,7 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
                 secs.push(r.seconds);
                 all.insert(r.index, r);
             }
-            Err(f) => failed.push(f),
+            Err((i, e)) => failed.push((i, format!("{e:#}"))),
         }
     }
     failed.sort();

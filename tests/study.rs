@@ -12,8 +12,11 @@ fn system() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/rotors/sdll141a/system.toml")
 }
 
+/// Superelement cache. Per test thread: the cache's temporary file names are per process, so
+/// two tests of this binary must not reduce the same part at the same moment.
 fn cache() -> PathBuf {
-    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("study_cache")
+    let t = std::thread::current().name().unwrap_or("main").replace(':', "_");
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("study_cache_{t}"))
 }
 
 fn out(name: &str) -> PathBuf {

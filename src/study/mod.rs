@@ -182,7 +182,7 @@ pub fn csv_text(study: &Study, results: &[VariantResult]) -> String {
             s += &format!(",{}", v.csv());
         }
         for x in &r.outputs {
-            s += &format!(",{}", spec::fmt_num(*x));
+            s += &format!(",{}", spec::fmt_output(*x));
         }
         s.push('\n');
     }

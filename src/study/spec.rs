@@ -74,6 +74,17 @@ pub fn fmt_num(x: f64) -> String {
     if x.is_finite() { format!("{x:?}") } else { String::new() }
 }
 
+/// An output value for the CSV: rounded to 10 significant digits, because repeating the same
+/// variant in one process was seen to move the last bits (dense kernels); the rounding makes
+/// the CSV the same for any thread count. results.jsonl keeps the full value.
+pub fn fmt_output(x: f64) -> String {
+    if !x.is_finite() {
+        return String::new();
+    }
+    let r: f64 = format!("{x:.9e}").parse().unwrap_or(x);
+    format!("{r:?}")
+}
+
 /// One varied parameter.
 #[derive(Debug, Clone)]
 pub struct Parameter {

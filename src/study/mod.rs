@@ -2,8 +2,10 @@
 //! or Latin hypercube), each variant's system file edited as a TOML tree, solved in parallel
 //! over variants, with resumable results (`results.jsonl`), a CSV and plots.
 //!
-//! Each variant runs on a one-thread rayon pool inside the study's pool of N threads, so its
-//! arithmetic is the same whatever N is: results do not depend on `--threads`.
+//! N worker threads each own a one-thread rayon pool and take variants from a shared
+//! counter, so exactly N variants run at a time and each variant's arithmetic is the same
+//! whatever N is. CSV outputs are rounded to 10 significant digits (see
+//! [`spec::fmt_output`]), so the CSV does not depend on `--threads`.
 //! Parts whose mesh, interfaces and settings a variant leaves alone come from the
 //! superelement cache; changed parts are reduced (and cached) once.
 
@@ -213,11 +215,8 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
     if resumed > 0 {
         pb.println(format!("resuming: {resumed} of {} variants already in {}", prep.variants.len(), jsonl.display()));
     }
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.threads.max(1)).build()?;
-    let one_variant = |v: &Variant| -> Result<VariantResult, (usize, anyhow::Error)> {
+    let one_variant = |v: &Variant, one: &rayon::ThreadPool| -> Result<VariantResult, (usize, anyhow::Error)> {
                 let tv = std::time::Instant::now();
-                // One thread per variant: the same arithmetic for any --threads.
-                let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().map_err(|e| (v.index, anyhow::Error::from(e)))?;
                 let outs = one.install(|| prep.evaluate(v, &opts.cache_dir)).map_err(|e| (v.index, e))?;
                 let r = VariantResult { index: v.index, values: v.values.clone(), outputs: outs, seconds: tv.elapsed().as_secs_f64() };
                 let line = jsonl_line(&r, &prep.study) + "\n";
@@ -235,7 +234,8 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
     let mut fresh: Vec<Result<VariantResult, (usize, anyhow::Error)>> = Vec::new();
     if let Some(first) = todo.first() {
         pb.set_message("first variant (fills the superelement cache)");
-        match pool.install(|| one_variant(first)) {
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+        match one_variant(first, &one) {
             Ok(r) => fresh.push(Ok(r)),
             // A bad output or model error would fail every variant: stop at once, with
             // the error as it is (an input error keeps its exit code).
@@ -245,11 +245,35 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
             }
         }
     }
-    let rest: Vec<Result<VariantResult, (usize, anyhow::Error)>> = pool.install(|| {
-        use rayon::prelude::*;
-        todo.par_iter().skip(1).map(|v| one_variant(v)).collect()
+    // N plain worker threads, each with its own one-thread rayon pool, pull variants from a
+    // shared counter: exactly N variants at a time (nested rayon pools would let a waiting
+    // worker start further variants), and each variant's arithmetic is the same for any N.
+    let next = std::sync::atomic::AtomicUsize::new(1);
+    let rest = Mutex::new(Vec::new());
+    std::thread::scope(|sc| {
+        for _ in 0..opts.threads.max(1).min(todo.len().max(1)) {
+            sc.spawn(|| {
+                let one = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                    Ok(p) => p,
+                    Err(e) => {
+                        if let Ok(mut r) = rest.lock() {
+                            r.push(Err((usize::MAX, anyhow::Error::from(e))));
+                        }
+                        return;
+                    }
+                };
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some(v) = todo.get(i) else { break };
+                    let r = one_variant(v, &one);
+                    if let Ok(mut out) = rest.lock() {
+                        out.push(r);
+                    }
+                }
+            });
+        }
     });
-    fresh.extend(rest);
+    fresh.extend(rest.into_inner().unwrap_or_default());
     pb.finish_and_clear();
     let mut all = done;
     let mut failed = Vec::new();

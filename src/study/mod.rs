@@ -360,7 +360,9 @@ pub fn format_table(study: &Study, results: &[VariantResult]) -> String {
             s += &format!("  {:>12}", if c.len() > 12 { format!("{:.4e}", v.axis_value()) } else { c });
         }
         for x in &r.outputs {
-            s += &format!("  {:>16}", if x.is_finite() { format!("{x:.5e}") } else { "-".into() });
+            let a = x.abs();
+            let t = if !x.is_finite() { "-".into() } else if (0.1..1e6).contains(&a) { format!("{x:.2}") } else { format!("{x:.5e}") };
+            s += &format!("  {:>16}", t);
         }
         s.push('\n');
     }

@@ -18,6 +18,19 @@ fn axis(xs: &[f64]) -> (bool, Vec<f64>) {
     (log, xs.iter().map(|&x| if log { x.log10() } else { x }).collect())
 }
 
+/// Tick text with 4 significant digits.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if (1e-2..1e5).contains(&a) {
+        let d = (3 - a.log10().floor() as i32).max(0) as usize;
+        format!("{v:.d$}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
 fn pad(lo: f64, hi: f64) -> (f64, f64) {
     if !(lo.is_finite() && hi.is_finite()) {
         return (0.0, 1.0);
@@ -103,8 +116,8 @@ pub fn plot_study(study: &Study, results: &[VariantResult], speed_range_rpm: Opt
                         .y_desc(format!("{} [{}]", o.name, o.kind.unit()))
                         .x_labels(5)
                         .y_labels(5)
-                        .x_label_formatter(&|v| format!("{v:.3}"))
-                        .y_label_formatter(&|v| format!("{v:.4}"))
+                        .x_label_formatter(&|v| tick(*v))
+                        .y_label_formatter(&|v| tick(*v))
                         .label_style((FONT, 13))
                         .axis_desc_style((FONT, 14))
                         .draw()?;

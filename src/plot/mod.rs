@@ -38,7 +38,7 @@ pub fn ensure_font() {
 pub(crate) fn temp_png_path(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
     let stem = name.trim_end_matches(".png");
-    path.with_file_name(format!(".{stem}.tmp{}.png", std::process::id()))
+    path.with_file_name(format!(".{stem}.tmp{}.png", crate::atomic_write::unique_suffix()))
 }
 
 /// Draw into a temporary PNG with `draw`, then rename it to `path`.

@@ -292,30 +292,33 @@ fn to_dense(a: &SparseColMat<usize, f64>) -> Mat<f64> {
 pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> anyhow::Result<ModalBasis> {
     let n = sys.n;
     anyhow::ensure!(n > 0, "the system has no degrees of freedom");
-    let (freqs, phi, complete) = if n <= full_limit {
+    let (freqs, phi, complete, k) = if n <= full_limit {
         let (lam, x) = crate::eigen::dense::dense_generalized(to_dense(&sys.k).as_ref(), to_dense(&sys.m).as_ref())?;
         let m = n_modes.max(1).min(n);
         let f: Vec<f64> = lam.iter().take(m).map(|&l| crate::eigen::lanczos::lambda_to_hz(l)).collect();
-        let phi = x.subcols(0, m).to_owned();
-        (f, phi, m == n)
-    } else {
-        let opts = crate::eigen::lanczos::EigenOptions { n_modes: n_modes.max(1).min(n), sturm_check: false, verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), ..Default::default() };
-        let sol = crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?;
-        (sol.frequencies_hz.clone(), sol.vectors, false)
-    };
-    // Mass-normalize (the dense solver returns M-orthonormal vectors too; make sure).
-    let mut phi = phi;
-    let mp = sys.m.as_ref() * &phi;
-    for j in 0..phi.ncols() {
-        let s: f64 = (0..n).map(|i| phi[(i, j)] * mp[(i, j)]).sum::<f64>();
-        if s > 0.0 {
-            let f = 1.0 / s.sqrt();
-            for i in 0..n {
-                phi[(i, j)] *= f;
+        // Mass-normalize (the dense solver returns M-orthonormal vectors; make sure).
+        let mut phi = x.subcols(0, m).to_owned();
+        let mp = sys.m.as_ref() * &phi;
+        for j in 0..phi.ncols() {
+            let s: f64 = (0..n).map(|i| phi[(i, j)] * mp[(i, j)]).sum::<f64>();
+            if s > 0.0 {
+                let f = 1.0 / s.sqrt();
+                for i in 0..n {
+                    phi[(i, j)] *= f;
+                }
             }
         }
-    }
-    let k = project(&sys.k, &phi);
+        let k = project(&sys.k, &phi);
+        (f, phi, m == n, k)
+    } else {
+        let opts = crate::eigen::lanczos::EigenOptions { n_modes: n_modes.max(1).min(n), sturm_check: false, tol: 1e-8, verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), ..Default::default() };
+        let sol = crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?;
+        // Lanczos returns M-orthonormal Ritz vectors of residual <= tol: the projected
+        // stiffness is diag(lambda) to that accuracy, no n x nnz product needed.
+        let m = sol.vectors.ncols();
+        let k = Mat::from_fn(m, m, |i, j| if i == j { sol.eigenvalues[i] } else { 0.0 });
+        (sol.frequencies_hz.clone(), sol.vectors, false, k)
+    };
     let c = project(&sys.c, &phi);
     let pb = |off: usize, x: &Mat<f64>| {
         let p = phi.subrows(off, x.nrows());

@@ -126,55 +126,8 @@ pub fn decode(bytes: &[u8], expected_key: Option<&[u8; 32]>) -> Result<(Superele
 
 /// Read and check a superelement file.
 pub fn read_file(path: &Path, expected_key: Option<&[u8; 32]>) -> anyhow::Result<Result<Superelement, Rejection>> {
-    use std::io::Read;
-    let io = |e: std::io::Error| anyhow::anyhow!("reading {}: {e}", path.display());
-    let mut f = std::fs::File::open(path).map_err(io)?;
-    let file_len = f.metadata().map_err(io)?.len() as usize;
-    if file_len < HEADER_LEN {
-        let mut bytes = Vec::new();
-        f.read_to_end(&mut bytes).map_err(io)?;
-        return Ok(decode(&bytes, expected_key).map(|(se, _)| se));
-    }
-    // Header first, then the payload streamed through the checksum into the decoder: no
-    // copy of the whole file in memory (the payload of a large part is hundreds of MB).
-    let mut header = [0u8; HEADER_LEN];
-    f.read_exact(&mut header).map_err(io)?;
-    if let Err(r) = decode(&header, expected_key) {
-        if r != Rejection::Truncated {
-            return Ok(Err(r));
-        }
-    }
-    let mut sum = [0u8; 32];
-    sum.copy_from_slice(&header[44..76]);
-    let mut len_b = [0u8; 8];
-    len_b.copy_from_slice(&header[76..84]);
-    let len = u64::from_le_bytes(len_b) as usize;
-    let have = file_len - HEADER_LEN;
-    if have < len {
-        return Ok(Err(Rejection::Truncated));
-    }
-    if have > len {
-        return Ok(Err(Rejection::Corrupt));
-    }
-    struct Hashing<R> {
-        inner: R,
-        hasher: blake3::Hasher,
-    }
-    impl<R: Read> Read for Hashing<R> {
-        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-            let n = self.inner.read(buf)?;
-            self.hasher.update(&buf[..n]);
-            Ok(n)
-        }
-    }
-    let mut r = Hashing { inner: std::io::BufReader::with_capacity(1 << 20, f), hasher: blake3::Hasher::new() };
-    let decoded = bincode::serde::decode_from_std_read::<Superelement, _, _>(&mut r, bincode::config::standard());
-    // Hash whatever the decoder left, so a flipped byte is reported as corruption.
-    std::io::copy(&mut r, &mut std::io::sink()).map_err(io)?;
-    if r.hasher.finalize().as_bytes() != &sum {
-        return Ok(Err(Rejection::Corrupt));
-    }
-    Ok(decoded.map_err(|e| Rejection::Undecodable(e.to_string())))
+    let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    Ok(decode(&bytes, expected_key).map(|(se, _)| se))
 }
 
 /// Write a superelement file atomically.

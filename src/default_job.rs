@@ -119,11 +119,7 @@ pub fn run() -> anyhow::Result<()> {
         )?;
     }
     // Damping of the shaft-bending pair with and without the hand.
-    let zeta_of = |b: &linear::ModalBasis, f: f64| -> anyhow::Result<(f64, f64)> {
-        let cm = linear::modes_at_speed(b, 0.0)?;
-        let m = cm.iter().filter(|m| m.frequency_hz > 1.0).min_by(|a, b| (a.frequency_hz - f).abs().total_cmp(&(b.frequency_hz - f).abs()));
-        Ok(m.map(|m| (m.frequency_hz, m.damping_ratio)).unwrap_or((f64::NAN, f64::NAN)))
-    };
+    let zeta_of = |b: &linear::ModalBasis, f: f64| -> anyhow::Result<(f64, f64)> { Ok(linear::damped_mode_near(b, f)?.unwrap_or((f64::NAN, f64::NAN))) };
     let f1 = shaft_pair.first().map(|m| m.frequency_hz).unwrap_or(f64::NAN);
     let (fh, zh) = zeta_of(&solved.basis, f1)?;
     let (ff, zf) = zeta_of(&basis_free, f1)?;
@@ -149,11 +145,9 @@ pub fn run() -> anyhow::Result<()> {
         .map(|&a| {
             is.iter()
                 .map(|&b| {
-                    let (x, y) = (solved.basis.phi.col(a), basis_stand.phi.col(b));
-                    let xy: f64 = x.iter().zip(y.iter()).map(|(p, q)| p * q).sum();
-                    let xx: f64 = x.iter().map(|p| p * p).sum();
-                    let yy: f64 = y.iter().map(|p| p * p).sum();
-                    xy * xy / (xx * yy).max(1e-300)
+                    let x: Vec<f64> = solved.basis.phi.col(a).iter().copied().collect();
+                    let y: Vec<f64> = basis_stand.phi.col(b).iter().copied().collect();
+                    crate::ema::correlation::mac_real(&x, &y)
                 })
                 .collect()
         })

@@ -38,3 +38,9 @@ impl InputError {
         InputError::InFile { file: file.into(), message: message.into() }
     }
 }
+
+/// The 1-based line where a TOML error's span starts, if it has one. (`lines().count()` of
+/// the text before the span is one short when the span starts a line, e.g. an unknown key.)
+pub fn toml_error_line(text: &str, e: &toml::de::Error) -> Option<usize> {
+    e.span().map(|s| text.get(..s.start).unwrap_or(text).matches('\n').count() + 1)
+}

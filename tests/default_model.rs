@@ -91,14 +91,6 @@ fn default_coring_tool_has_the_dissertations_dynamics() {
     let h_free = linear::frf(m, &b_free, "tip_y", "tip_y", &freqs, 0.0, FrfKind::Accelerance).expect("frf free");
     let peak = |h: &[faer::c64]| h.iter().map(|z| z.norm()).fold(0.0, f64::max);
     assert!(peak(&h_hand) < 0.5 * peak(&h_free), "hand-held peak {:.3e} vs free {:.3e}", peak(&h_hand), peak(&h_free));
-    let zeta = |b: &linear::ModalBasis| {
-        linear::modes_at_speed(b, 0.0)
-            .unwrap()
-            .into_iter()
-            .filter(|x| x.frequency_hz > 1.0)
-            .min_by(|a, b| (a.frequency_hz - f1).abs().total_cmp(&(b.frequency_hz - f1).abs()))
-            .map(|x| x.damping_ratio)
-            .unwrap()
-    };
+    let zeta = |b: &linear::ModalBasis| linear::damped_mode_near(b, f1).unwrap().expect("a damped mode near the pair").1;
     assert!(zeta(&s.basis) > 2.0 * zeta(&b_free), "damping with hand {} vs without {}", zeta(&s.basis), zeta(&b_free));
 }

@@ -247,7 +247,7 @@ impl Study {
     /// [`Study::load`] from text; `path` names the file and anchors the system path.
     pub fn from_str(text: &str, path: &Path) -> anyhow::Result<Study> {
         let root: toml::Table = toml::from_str(text).map_err(|err| {
-            let line = err.span().map(|s| text.get(..s.start).unwrap_or(text).matches('\n').count() + 1).unwrap_or(0);
+            let line = crate::error::toml_error_line(text, &err).unwrap_or(0);
             if line > 0 { anyhow::Error::from(InputError::at_line(path, line, err.message().to_string())) } else { e(path, err.message().to_string()) }
         })?;
         check_keys(&root, TOP_KEYS, "study", path)?;

@@ -275,17 +275,6 @@ fn project(a: &SparseColMat<usize, f64>, phi: &Mat<f64>) -> Mat<f64> {
     phi.transpose() * ap
 }
 
-fn to_dense(a: &SparseColMat<usize, f64>) -> Mat<f64> {
-    let mut d = Mat::<f64>::zeros(a.nrows(), a.ncols());
-    let cp = a.symbolic().col_ptr();
-    let ri = a.symbolic().row_idx();
-    for j in 0..a.ncols() {
-        for p in cp[j]..cp[j + 1] {
-            d[(ri[p], j)] += a.val()[p];
-        }
-    }
-    d
-}
 
 /// Modes at rest: all of them (dense) when the system has at most `full_limit` DOFs, else the
 /// `n_modes` lowest by shift-invert Lanczos; then the projection of every matrix on them.
@@ -293,7 +282,7 @@ pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> any
     let n = sys.n;
     anyhow::ensure!(n > 0, "the system has no degrees of freedom");
     let (freqs, phi, complete, k) = if n <= full_limit {
-        let (lam, x) = crate::eigen::dense::dense_generalized(to_dense(&sys.k).as_ref(), to_dense(&sys.m).as_ref())?;
+        let (lam, x) = crate::eigen::dense::dense_generalized(sys.k.to_dense().as_ref(), sys.m.to_dense().as_ref())?;
         let m = n_modes.max(1).min(n);
         let f: Vec<f64> = lam.iter().take(m).map(|&l| crate::eigen::lanczos::lambda_to_hz(l)).collect();
         // Mass-normalize (the dense solver returns M-orthonormal vectors; make sure).
@@ -327,6 +316,26 @@ pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> any
     let g = sys.spin.iter().map(|s| (s.ratio, pb(s.offset, &s.g))).collect();
     let kw = sys.spin.iter().filter_map(|s| s.kw.as_ref().map(|k| (s.ratio, pb(s.offset, k)))).collect();
     Ok(ModalBasis { frequencies_hz: freqs, phi, k, c, g, kw, complete })
+}
+
+/// A reading over system DOFs (`(dof, coefficient)` pairs) expressed on the modal basis:
+/// `row . phi_j` for every mode j.
+pub fn row_on_basis(phi: &Mat<f64>, row: &[(usize, f64)]) -> Vec<f64> {
+    (0..phi.ncols()).map(|j| row.iter().map(|&(d, c)| c * phi[(d, j)]).sum()).collect()
+}
+
+/// The damped mode at speed zero nearest to `f_hz` (above 1 Hz): (frequency, damping ratio).
+pub fn damped_mode_near(basis: &ModalBasis, f_hz: f64) -> anyhow::Result<Option<(f64, f64)>> {
+    Ok(nearest_damped(&modes_at_speed(basis, 0.0)?, f_hz, 1.0))
+}
+
+/// Among `modes` above `f_min` Hz, the one nearest to `f_hz`: (frequency, damping ratio).
+fn nearest_damped(modes: &[crate::complex_modes::ComplexMode], f_hz: f64, f_min: f64) -> Option<(f64, f64)> {
+    modes
+        .iter()
+        .filter(|m| m.frequency_hz > f_min)
+        .min_by(|a, b| (a.frequency_hz - f_hz).abs().total_cmp(&(b.frequency_hz - f_hz).abs()))
+        .map(|m| (m.frequency_hz, m.damping_ratio))
 }
 
 /// One mode at rest with its energy distribution.
@@ -414,8 +423,7 @@ pub fn rest_modes(model: &SystemModel, sys: &LinearSystem, basis: &ModalBasis) -
     let e = fref.spin_axis.unwrap_or_else(Vector3::z);
     let p0 = fref.origin;
     // Damping ratios of the damped modes at rest, matched by frequency.
-    let eye = Mat::<f64>::identity(basis.k.nrows(), basis.k.nrows());
-    let cm = crate::complex_modes::complex_modes(eye.as_ref(), basis.c.as_ref(), basis.k.as_ref())?;
+    let cm = modes_at_speed(basis, 0.0)?;
     let weights: Vec<Vec<f64>> = model.parts.iter().map(|p| lumped_node_mass(&p.mesh)).collect();
     use rayon::prelude::*;
     let out: Vec<RestMode> = basis.frequencies_hz.par_iter().enumerate().map(|(j, &f)| {
@@ -499,12 +507,7 @@ pub fn rest_modes(model: &SystemModel, sys: &LinearSystem, basis: &ModalBasis) -
         } else {
             format!("{kind}: moving {}; deforming {}", top(&kinetic, 3), top(&strain, 3))
         };
-        let zeta = cm
-            .iter()
-            .filter(|m| m.frequency_hz > 0.0)
-            .min_by(|a, b| (a.frequency_hz - f).abs().total_cmp(&(b.frequency_hz - f).abs()))
-            .map(|m| m.damping_ratio)
-            .unwrap_or(0.0);
+        let zeta = nearest_damped(&cm, f, 0.0).map(|m| m.1).unwrap_or(0.0);
         let zeta = if rigid { 0.0 } else { zeta };
         RestMode { index: j + 1, frequency_hz: f, damping_ratio: zeta, kind: kind.into(), description, strain_energy: strain, kinetic_energy: kinetic }
     }).collect();
@@ -624,16 +627,6 @@ pub fn modes_at_speed(basis: &ModalBasis, omega_ref: f64) -> anyhow::Result<Vec<
     crate::complex_modes::complex_modes(eye.as_ref(), c.as_ref(), k.as_ref())
 }
 
-fn cmac(a: &[c64], b: &[c64]) -> f64 {
-    let mut ab = c64::new(0.0, 0.0);
-    let (mut aa, mut bb) = (0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        ab += x.conj() * y;
-        aa += x.norm_sqr();
-        bb += y.norm_sqr();
-    }
-    if aa > 0.0 && bb > 0.0 { ab.norm_sqr() / (aa * bb) } else { 0.0 }
-}
 
 /// The Campbell diagram at `speeds_rpm` of the reference rotor `reference` (a spinning frame;
 /// default the model's), branches up to `f_max_hz`.
@@ -652,11 +645,7 @@ pub fn campbell(model: &SystemModel, basis: &ModalBasis, speeds_rpm: &[f64], ref
     let rows = whirl_rows(model);
     let wphi: Vec<[Vec<f64>; 3]> = rows
         .iter()
-        .map(|r| {
-            let m = basis.phi.ncols();
-            let f = |r: &Vec<(usize, f64)>| (0..m).map(|j| r.iter().map(|&(d, c)| c * basis.phi[(d, j)]).sum()).collect::<Vec<f64>>();
-            [f(&r[0]), f(&r[1]), f(&r[2])]
-        })
+        .map(|r| [row_on_basis(&basis.phi, &r[0]), row_on_basis(&basis.phi, &r[1]), row_on_basis(&basis.phi, &r[2])])
         .collect();
     let whirl_of = |z: &[c64]| -> Whirl {
         let (mut s, mut tot, mut ax) = (0.0, 0.0, 0.0);
@@ -702,7 +691,7 @@ pub fn campbell(model: &SystemModel, basis: &ModalBasis, speeds_rpm: &[f64], ref
         for (bi, s) in last.iter().enumerate() {
             let fprev = *branches[bi].frequencies_hz.last().unwrap_or(&0.0);
             for (mi, m) in modes.iter().enumerate() {
-                let mac = cmac(s, &m.shape);
+                let mac = crate::ema::correlation::mac(s, &m.shape);
                 let df = (m.frequency_hz - fprev).abs() / fprev.max(1e-9);
                 pairs.push((mac - 0.1 * df.min(1.0), bi, mi, mac));
             }
@@ -798,8 +787,7 @@ pub fn frf(model: &SystemModel, basis: &ModalBasis, input: &str, output: &str, f
     });
     let (si, so) = (find(input)?, find(output)?);
     let m = basis.phi.ncols();
-    let proj = |row: &Vec<(usize, f64)>| -> Vec<f64> { (0..m).map(|j| row.iter().map(|&(d, c)| c * basis.phi[(d, j)]).sum()).collect() };
-    let (bi, bo) = (proj(&si.row), proj(&so.row));
+    let (bi, bo) = (row_on_basis(&basis.phi, &si.row), row_on_basis(&basis.phi, &so.row));
     let (c, k) = speed_matrices(basis, omega_ref);
     let mut out = Vec::with_capacity(freqs_hz.len());
     for &f in freqs_hz {

@@ -342,9 +342,7 @@ impl SystemModel {
     /// [`SystemModel::load`] from text; `path` names the file in errors and anchors relative paths.
     pub fn from_str(text: &str, path: &Path, cache_dir: &Path, variant: Option<&str>, progress: &dyn Fn(&str)) -> anyhow::Result<SystemModel> {
         let spec: SystemFile = toml::from_str(text).map_err(|e| {
-            // 1-based line of the span start (`lines().count()` is one short when the span
-            // starts a line, e.g. an unknown key).
-            let line = e.span().map(|s| text.get(..s.start).unwrap_or(text).matches('\n').count() + 1).unwrap_or(0);
+            let line = crate::error::toml_error_line(text, &e).unwrap_or(0);
             let msg = match table_context(text, line) {
                 Some(who) => format!("{who}: {}", e.message()),
                 None => e.message().to_string(),

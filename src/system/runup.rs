@@ -188,16 +188,13 @@ pub struct RunupResult {
     pub summary: RunupSummary,
 }
 
-fn modal_row(phi: &Mat<f64>, row: &[(usize, f64)]) -> Vec<f64> {
-    (0..phi.ncols()).map(|j| row.iter().map(|&(d, c)| c * phi[(d, j)]).sum()).collect()
-}
 
 /// Modal load of force `f` at point `at` of attachment `a`: Phi^T E^T f, E = [I, -skew(r)].
 fn point_load(phi: &Mat<f64>, a: &Attachment, at: Vector3<f64>, f: Vector3<f64>) -> Vec<f64> {
     let Some(d) = a.dofs else { return vec![0.0; phi.ncols()] };
     let mom = (at - a.node).cross(&f);
     let row: Vec<(usize, f64)> = (0..3).map(|i| (d[i], f[i])).chain((0..3).map(|i| (d[3 + i], mom[i]))).collect();
-    modal_row(phi, &row)
+    super::linear::row_on_basis(phi, &row)
 }
 
 /// Radial vector of point `p` from the axis through `o` along unit `e`.
@@ -402,7 +399,7 @@ fn speed_matrices(s: &Solved) -> (Mat<f64>, Mat<f64>) {
 pub fn harmonic_response(s: &Solved, loads: &[RotatingLoad], omega_ref: f64) -> anyhow::Result<Vec<Vec<c64>>> {
     let m = s.basis.phi.ncols();
     let (g, kw) = speed_matrices(s);
-    let rows: Vec<Vec<f64>> = s.model.sensors.iter().map(|x| modal_row(&s.basis.phi, &x.row)).collect();
+    let rows: Vec<Vec<f64>> = s.model.sensors.iter().map(|x| super::linear::row_on_basis(&s.basis.phi, &x.row)).collect();
     let mut out = Vec::new();
     for l in loads {
         let om = l.ratio * omega_ref;
@@ -454,7 +451,7 @@ pub fn simulate(s: &Solved, opts: &RunupOptions) -> anyhow::Result<RunupResult> 
     let (g, kw) = speed_matrices(s);
     let m = s.basis.phi.ncols();
     let mut prob = ModalProblem { k: s.basis.k.clone(), c: s.basis.c.clone(), g, kw, loads, profile };
-    let rows: Vec<Vec<f64>> = model.sensors.iter().map(|x| modal_row(&s.basis.phi, &x.row)).collect();
+    let rows: Vec<Vec<f64>> = model.sensors.iter().map(|x| super::linear::row_on_basis(&s.basis.phi, &x.row)).collect();
     // Output at >= 4 f_max (the content above f_max is outside the modal model's validity).
     let decim = if f_max > 0.0 { ((1.0 / (4.0 * f_max)) / h).floor().max(1.0) as usize } else { 1 };
     let dt_out = h * decim as f64;

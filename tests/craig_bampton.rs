@@ -192,7 +192,7 @@ fn residual_vectors_make_body_load_statics_exact() {
     let kff = rotorcms::dof_partition::sub_block(&cp.k, &sub, &sub);
     let sym = rotorcms::eigen::factor::SymbolicFactor::analyze(kff.symbolic()).unwrap();
     let fac = rotorcms::eigen::factor::SymFactor::cholesky(&sym, kff.as_ref()).unwrap();
-    let rec = se.recovery.to_faer();
+    let rec = se.recovery.get().unwrap().to_faer();
     let modal: Vec<usize> = (0..se.k.nrows).filter(|j| !se.interfaces.iter().any(|i| i.dofs.contains(j))).collect();
     for (name, a) in ["gravity_z", "centrifugal"].iter().zip(&fields) {
         let am = faer::MatRef::from_column_major_slice(a, a.len(), 1);

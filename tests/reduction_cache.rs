@@ -89,3 +89,34 @@ fn truncated_flipped_and_foreign_files_are_rebuilt() {
         assert!(decode(&std::fs::read(&path).unwrap(), Some(&key)).is_ok());
     }
 }
+
+#[test]
+fn bulk_sections_load_on_first_use_and_equal_the_built_matrices() {
+    use rotorcms::reduction::cache::open_file;
+    let (mesh, itf, st) = setup();
+    let dir = tmpdir("lazy");
+    let (built, _, path) = cached_reduce(&dir, "block", &mesh, &itf, &st, &|_| {}, &|_| {}).unwrap();
+    let key = content_key(&mesh, &itf, &st);
+    let opened = open_file(&path, Some(&key)).unwrap().unwrap();
+    assert!(!opened.recovery.is_loaded(), "the recovery stays on disk until used");
+    assert_eq!(opened.recovery.get().unwrap(), built.recovery.get().unwrap());
+    assert!(opened.recovery.is_loaded());
+    // A flipped byte in the first and in the last section byte is caught when the file is opened.
+    let bytes = std::fs::read(&path).unwrap();
+    for i in [100, bytes.len() - 1] {
+        let mut b = bytes.clone();
+        b[i] ^= 0x01;
+        std::fs::write(&path, &b).unwrap();
+        assert_eq!(open_file(&path, Some(&key)).unwrap().err(), Some(Rejection::Corrupt), "flip at byte {i}");
+    }
+    // A file changed after it was opened (same length) is caught when the section is read.
+    std::fs::write(&path, &bytes).unwrap();
+    let lazy = open_file(&path, Some(&key)).unwrap().unwrap();
+    let mut b = bytes.clone();
+    // The recovery is the first section, right after the 92-byte header and the payload.
+    let payload_len = u64::from_le_bytes(bytes[76..84].try_into().unwrap()) as usize;
+    b[92 + payload_len + 10] ^= 0x01;
+    std::fs::write(&path, &b).unwrap();
+    let err = lazy.recovery.get().unwrap_err().to_string();
+    assert!(err.contains(&path.display().to_string()) && err.contains("rebuild"), "{err}");
+}

@@ -73,8 +73,8 @@ fn spinning_tube_reduced_matches_full_mesh() {
     let frame = se.interface_dofs("seat_a").unwrap().to_vec();
     let keep_r: Vec<usize> = (0..se.k.nrows).filter(|i| !frame.contains(i)).collect();
     let (kr, mr) = (restrict(&se.k.to_faer(), &keep_r), restrict(&se.m.to_faer(), &keep_r));
-    let gr = restrict(&inv.gyroscopic(e), &keep_r);
-    let sr = restrict(&inv.spin_softening(e), &keep_r);
+    let gr = restrict(&inv.gyroscopic(e).unwrap(), &keep_r);
+    let sr = restrict(&inv.spin_softening(e).unwrap(), &keep_r);
     let kgr = restrict(&inv.stress_stiffening(e).unwrap(), &keep_r);
     // Full mesh with the same couplings and frame condition.
     let cp = coupled_problem(&mesh, &itf, &[]).unwrap();
@@ -148,8 +148,8 @@ fn rigid_disk_rotor_matches_rigid_rotor_formula() {
     let jt = mass * (3.0 * (ro * ro + ri * ri) + len * len) / 12.0;
     let a = len / 2.0;
     for omega in [0.0f64, 300.0, 1000.0] {
-        let kw = &k + &((inv.stress_stiffening(e).unwrap() - inv.spin_softening(e)) * faer::Scale(omega * omega));
-        let cw = inv.gyroscopic(e) * faer::Scale(2.0 * omega);
+        let kw = &k + &((inv.stress_stiffening(e).unwrap() - inv.spin_softening(e).unwrap()) * faer::Scale(omega * omega));
+        let cw = inv.gyroscopic(e).unwrap() * faer::Scale(2.0 * omega);
         let modes = complex_modes(m.as_ref(), cw.as_ref(), kw.as_ref()).unwrap();
         // Inertial-frame predictions, seen in the rotating frame as |w - Omega| (forward)
         // and w + Omega (backward).

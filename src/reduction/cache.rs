@@ -1,10 +1,12 @@
 //! Superelement files and the cache of reduced parts.
 //!
-//! File layout: 8-byte magic `RCMS-SE\0`, u32 format version (little endian), 32-byte content
-//! key (blake3 of mesh, materials, interfaces and settings), 32-byte blake3 checksum of the
-//! payload, u64 payload length, then the bincode payload. A file whose magic, version, key,
-//! length or checksum does not match is never used: the caller rebuilds it (with a warning)
-//! and overwrites it atomically.
+//! File layout (version 3): 8-byte magic `RCMS-SE\0`, u32 format version (little endian),
+//! 32-byte content key (blake3 of mesh, materials, interfaces and settings), 32-byte blake3
+//! checksum of the body, u64 payload length, u64 sections length; the body is the bincode
+//! payload followed by the raw little-endian sections of the bulk matrices (recovery operator,
+//! P_ab; see [`super::lazy_matrix`]), which are read on first use. A file whose magic, version,
+//! key, lengths or checksum do not match is never used: the caller rebuilds it (with a
+//! warning) and overwrites it atomically.
 
 use super::coupling::Interface;
 use super::craig_bampton::{ReductionSettings, Superelement};
@@ -14,8 +16,8 @@ use std::path::{Path, PathBuf};
 /// File magic.
 pub const MAGIC: &[u8; 8] = b"RCMS-SE\0";
 /// Bump when the payload layout or the reduction's meaning changes.
-pub const FORMAT_VERSION: u32 = 2;
-const HEADER_LEN: usize = 8 + 4 + 32 + 32 + 8;
+pub const FORMAT_VERSION: u32 = 3;
+const HEADER_LEN: usize = 8 + 4 + 32 + 32 + 8 + 8;
 
 /// The content key of a reduction: everything that determines the result.
 pub fn content_key(mesh: &Mesh, interfaces: &[Interface], settings: &ReductionSettings) -> [u8; 32] {
@@ -44,13 +46,22 @@ pub fn key_hex(key: &[u8; 32]) -> String {
 /// Serialize a superelement with its header.
 pub fn encode(se: &Superelement, key: &[u8; 32]) -> anyhow::Result<Vec<u8>> {
     let payload = bincode::serde::encode_to_vec(se, bincode::config::standard())?;
-    let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
+    let mut sections = Vec::new();
+    for m in se.sections() {
+        sections.extend_from_slice(&super::lazy_matrix::section_bytes(m.get()?));
+    }
+    let mut h = blake3::Hasher::new();
+    h.update(&payload);
+    h.update(&sections);
+    let mut out = Vec::with_capacity(HEADER_LEN + payload.len() + sections.len());
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
     out.extend_from_slice(key);
-    out.extend_from_slice(blake3::hash(&payload).as_bytes());
+    out.extend_from_slice(h.finalize().as_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&(sections.len() as u64).to_le_bytes());
     out.extend_from_slice(&payload);
+    out.extend_from_slice(&sections);
     Ok(out)
 }
 
@@ -84,47 +95,129 @@ impl std::fmt::Display for Rejection {
     }
 }
 
-/// Decode a file, checking everything; `expected_key` None accepts any key.
-pub fn decode(bytes: &[u8], expected_key: Option<&[u8; 32]>) -> Result<(Superelement, [u8; 32]), Rejection> {
-    if bytes.len() < 12 || &bytes[..8] != MAGIC {
-        return Err(if bytes.len() < 12 && bytes.starts_with(&MAGIC[..bytes.len().min(8)]) && !bytes.is_empty() {
+/// The checked fields of a file header.
+struct Header {
+    key: [u8; 32],
+    sum: [u8; 32],
+    payload_len: u64,
+    sections_len: u64,
+}
+
+/// Check the header (the first `HEADER_LEN` bytes, or all there are); `file_len` is the
+/// length of the whole file.
+fn parse_header(head: &[u8], file_len: u64, expected_key: Option<&[u8; 32]>) -> Result<Header, Rejection> {
+    if head.len() < 12 || &head[..8] != MAGIC {
+        return Err(if head.len() < 12 && head.starts_with(&MAGIC[..head.len().min(8)]) && !head.is_empty() {
             Rejection::Truncated
         } else {
             Rejection::BadMagic
         });
     }
-    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+    let version = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
     if version != FORMAT_VERSION {
         return Err(Rejection::Version(version));
     }
-    if bytes.len() < HEADER_LEN {
+    if head.len() < HEADER_LEN {
         return Err(Rejection::Truncated);
     }
     let mut key = [0u8; 32];
-    key.copy_from_slice(&bytes[12..44]);
+    key.copy_from_slice(&head[12..44]);
     if let Some(k) = expected_key {
         if &key != k {
             return Err(Rejection::Stale);
         }
     }
     let mut sum = [0u8; 32];
-    sum.copy_from_slice(&bytes[44..76]);
-    let mut len_b = [0u8; 8];
-    len_b.copy_from_slice(&bytes[76..84]);
-    let len = u64::from_le_bytes(len_b) as usize;
-    let payload = &bytes[HEADER_LEN..];
-    if payload.len() < len {
+    sum.copy_from_slice(&head[44..76]);
+    let u64_at = |i: usize| {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&head[i..i + 8]);
+        u64::from_le_bytes(b)
+    };
+    let (payload_len, sections_len) = (u64_at(76), u64_at(84));
+    let body = payload_len.checked_add(sections_len).ok_or(Rejection::Corrupt)?;
+    let have = file_len.saturating_sub(HEADER_LEN as u64);
+    if have < body {
         return Err(Rejection::Truncated);
     }
-    if payload.len() > len || blake3::hash(payload).as_bytes() != &sum {
+    if have > body {
         return Err(Rejection::Corrupt);
     }
-    let (se, _) = bincode::serde::decode_from_slice::<Superelement, _>(payload, bincode::config::standard())
-        .map_err(|e| Rejection::Undecodable(e.to_string()))?;
-    Ok((se, key))
+    Ok(Header { key, sum, payload_len, sections_len })
 }
 
-/// Read and check a superelement file.
+/// Decode the payload and check that the sections it announces fill `sections_len`.
+fn decode_payload(payload: &[u8], sections_len: u64) -> Result<Superelement, Rejection> {
+    let (se, _) = bincode::serde::decode_from_slice::<Superelement, _>(payload, bincode::config::standard())
+        .map_err(|e| Rejection::Undecodable(e.to_string()))?;
+    let announced: u64 = se.sections().iter().map(|m| m.section_len()).sum();
+    if announced != sections_len {
+        return Err(Rejection::Undecodable(format!("sections of {announced} bytes announced, {sections_len} stored")));
+    }
+    Ok(se)
+}
+
+/// Decode a file held in memory, checking everything and loading every section;
+/// `expected_key` None accepts any key.
+pub fn decode(bytes: &[u8], expected_key: Option<&[u8; 32]>) -> Result<(Superelement, [u8; 32]), Rejection> {
+    let h = parse_header(&bytes[..bytes.len().min(HEADER_LEN)], bytes.len() as u64, expected_key)?;
+    let body = &bytes[HEADER_LEN..];
+    if blake3::hash(body).as_bytes() != &h.sum {
+        return Err(Rejection::Corrupt);
+    }
+    let (payload, sections) = body.split_at(h.payload_len as usize);
+    let mut se = decode_payload(payload, h.sections_len)?;
+    let mut at = 0usize;
+    for m in se.sections_mut() {
+        let n = m.section_len() as usize;
+        m.fill_from_section(&sections[at..at + n]);
+        at += n;
+    }
+    Ok((se, h.key))
+}
+
+/// Open and check a superelement file: the whole body is checksummed (streamed, nothing
+/// kept) and the payload decoded; the bulk sections stay on disk until first use.
+pub fn open_file(path: &Path, expected_key: Option<&[u8; 32]>) -> anyhow::Result<Result<Superelement, Rejection>> {
+    use std::io::Read;
+    let io = |e: std::io::Error| anyhow::anyhow!("reading {}: {e}", path.display());
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let file_len = f.metadata().map_err(io)?.len();
+    let mut head = Vec::with_capacity(HEADER_LEN);
+    (&mut f).take(HEADER_LEN as u64).read_to_end(&mut head).map_err(io)?;
+    let h = match parse_header(&head, file_len, expected_key) {
+        Ok(h) => h,
+        Err(r) => return Ok(Err(r)),
+    };
+    let mut payload = vec![0u8; h.payload_len as usize];
+    f.read_exact(&mut payload).map_err(io)?;
+    let mut hasher = blake3::Hasher::new();
+    hasher.update(&payload);
+    let mut buf = vec![0u8; 1 << 22];
+    let mut left = h.sections_len;
+    while left > 0 {
+        let n = (buf.len() as u64).min(left) as usize;
+        f.read_exact(&mut buf[..n]).map_err(io)?;
+        hasher.update(&buf[..n]);
+        left -= n as u64;
+    }
+    if hasher.finalize().as_bytes() != &h.sum {
+        return Ok(Err(Rejection::Corrupt));
+    }
+    let mut se = match decode_payload(&payload, h.sections_len) {
+        Ok(se) => se,
+        Err(r) => return Ok(Err(r)),
+    };
+    let shared = std::sync::Arc::new(path.to_path_buf());
+    let mut at = (HEADER_LEN as u64) + h.payload_len;
+    for m in se.sections_mut() {
+        m.attach(shared.clone(), at);
+        at += m.section_len();
+    }
+    Ok(Ok(se))
+}
+
+/// Read and check a superelement file, loading every section now.
 pub fn read_file(path: &Path, expected_key: Option<&[u8; 32]>) -> anyhow::Result<Result<Superelement, Rejection>> {
     let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
     Ok(decode(&bytes, expected_key).map(|(se, _)| se))
@@ -173,9 +266,9 @@ pub fn cached_reduce(
     let path = cache_path(dir, name, &key);
     let mut outcome = CacheOutcome::Built;
     if path.exists() {
-        match std::fs::read(&path) {
-            Ok(bytes) => match decode(&bytes, Some(&key)) {
-                Ok((se, _)) => return Ok((se, CacheOutcome::Hit, path)),
+        match open_file(&path, Some(&key)) {
+            Ok(checked) => match checked {
+                Ok(se) => return Ok((se, CacheOutcome::Hit, path)),
                 Err(r) => {
                     warn(&format!("cache file {} rejected ({r}); rebuilding", path.display()));
                     outcome = CacheOutcome::Rebuilt;

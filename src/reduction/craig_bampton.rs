@@ -123,8 +123,9 @@ pub struct Superelement {
     pub k: DenseMatrix,
     /// Reduced mass.
     pub m: DenseMatrix,
-    /// Recovery operator back to the mesh DOFs (3 per node): u = R q.
-    pub recovery: DenseMatrix,
+    /// Recovery operator back to the mesh DOFs (3 per node): u = R q (read from the file on
+    /// first use).
+    pub recovery: super::lazy_matrix::LazyMatrix,
     /// Mass properties of the full mesh.
     pub mass_full: MassProperties,
     /// Mass properties of the reduced model.
@@ -495,7 +496,7 @@ pub fn reduce(
         modal_frequencies_hz: freqs,
         k: DenseMatrix::from_faer(kr.as_ref()),
         m: DenseMatrix::from_faer(mr.as_ref()),
-        recovery: DenseMatrix::from_faer(rec.as_ref()),
+        recovery: DenseMatrix::from_faer(rec.as_ref()).into(),
         mass_full,
         mass_reduced,
         clamped_dofs,
@@ -515,6 +516,24 @@ pub fn reduce(
 }
 
 impl Superelement {
+    /// The bulk matrices stored as raw sections after the file's payload, in file order.
+    pub fn sections(&self) -> Vec<&super::lazy_matrix::LazyMatrix> {
+        let mut v = vec![&self.recovery];
+        if let Some(r) = &self.rotating {
+            v.extend(r.p.iter());
+        }
+        v
+    }
+
+    /// [`Superelement::sections`], mutable (same order).
+    pub fn sections_mut(&mut self) -> Vec<&mut super::lazy_matrix::LazyMatrix> {
+        let mut v = vec![&mut self.recovery];
+        if let Some(r) = &mut self.rotating {
+            v.extend(r.p.iter_mut());
+        }
+        v
+    }
+
     /// Eigenfrequencies (Hz) of the reduced model with the given reduced DOFs held fixed.
     pub fn frequencies_hz(&self, fixed: &[usize]) -> anyhow::Result<Vec<f64>> {
         let nr = self.k.nrows;

@@ -6,5 +6,6 @@ pub mod command;
 pub mod coupling;
 pub mod craig_bampton;
 pub mod dense;
+pub mod lazy_matrix;
 pub mod recipe;
 pub mod rotating;

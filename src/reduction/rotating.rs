@@ -27,8 +27,8 @@ use serde::{Deserialize, Serialize};
 /// Invariants of one superelement.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RotatingInvariants {
-    /// P_ab, index 3a + b (nr x nr each).
-    pub p: Vec<DenseMatrix>,
+    /// P_ab, index 3a + b (nr x nr each; read from the file on first use).
+    pub p: Vec<super::lazy_matrix::LazyMatrix>,
     /// s_a = R_a^T M_s 1 (nr each).
     pub s: Vec<Vec<f64>>,
     /// q_ab = R_a^T M_s x_b, index 3a + b (nr each).
@@ -54,14 +54,14 @@ pub fn skew(e: [f64; 3]) -> [[f64; 3]; 3] {
     [[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]]
 }
 
-fn comb(p: &[DenseMatrix], w: &[[f64; 3]; 3]) -> Mat<f64> {
-    let nr = p[0].nrows;
+fn comb(p: &[super::lazy_matrix::LazyMatrix], w: &[[f64; 3]; 3]) -> anyhow::Result<Mat<f64>> {
+    let nr = p.first().map(|m| m.nrows()).unwrap_or(0);
     let mut out = Mat::<f64>::zeros(nr, nr);
     for a in 0..3 {
         for b in 0..3 {
             let c = w[a][b];
             if c != 0.0 {
-                let pm = &p[3 * a + b];
+                let pm = p.get(3 * a + b).ok_or_else(|| anyhow::anyhow!("rotating invariants lack P_ab"))?.get()?;
                 for j in 0..nr {
                     for i in 0..nr {
                         out[(i, j)] += c * pm.get(i, j);
@@ -70,7 +70,7 @@ fn comb(p: &[DenseMatrix], w: &[[f64; 3]; 3]) -> Mat<f64> {
             }
         }
     }
-    out
+    Ok(out)
 }
 
 /// Weights of the unit products for a spin axis e: W = e e^T.
@@ -79,13 +79,13 @@ fn product_weights(e: [f64; 3]) -> [f64; 6] {
 }
 
 impl RotatingInvariants {
-    /// Gyroscopic matrix G(e) (skew-symmetric).
-    pub fn gyroscopic(&self, e: [f64; 3]) -> Mat<f64> {
+    /// Gyroscopic matrix G(e) (skew-symmetric); reads P_ab from the file on first use.
+    pub fn gyroscopic(&self, e: [f64; 3]) -> anyhow::Result<Mat<f64>> {
         comb(&self.p, &skew(e))
     }
 
-    /// Spin-softening matrix S(e) (symmetric, enters as -Omega^2 S).
-    pub fn spin_softening(&self, e: [f64; 3]) -> Mat<f64> {
+    /// Spin-softening matrix S(e) (symmetric, enters as -Omega^2 S); reads P_ab on first use.
+    pub fn spin_softening(&self, e: [f64; 3]) -> anyhow::Result<Mat<f64>> {
         let mut w = [[0.0; 3]; 3];
         for a in 0..3 {
             for b in 0..3 {
@@ -231,20 +231,20 @@ pub fn compute_with_mass(
     spin: Option<([f64; 3], [f64; 3])>,
 ) -> anyhow::Result<RotatingInvariants> {
     let ms = scalar_mass(m);
-    let r = se.recovery.to_faer();
+    let r = se.recovery.get()?.to_faer();
     let nn = mesh.node_count();
     let nr = r.ncols();
     let ra: Vec<Mat<f64>> = (0..3).map(|a| Mat::from_fn(nn, nr, |i, j| r[(3 * i + a, j)])).collect();
     let msr: Vec<Mat<f64>> = ra.iter().map(|x| &ms * x).collect();
     // P_ba = P_ab^T: six products instead of nine.
-    let mut p = vec![DenseMatrix::default(); 9];
+    let mut p: Vec<super::lazy_matrix::LazyMatrix> = vec![Default::default(); 9];
     for a in 0..3 {
         for b in a..3 {
             let pab = ra[a].transpose() * &msr[b];
             if a != b {
-                p[3 * b + a] = DenseMatrix::from_faer(pab.transpose());
+                p[3 * b + a] = DenseMatrix::from_faer(pab.transpose()).into();
             }
-            p[3 * a + b] = DenseMatrix::from_faer(pab.as_ref());
+            p[3 * a + b] = DenseMatrix::from_faer(pab.as_ref()).into();
         }
     }
     let ones = Mat::from_fn(nn, 1, |_, _| 1.0);

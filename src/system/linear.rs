@@ -375,7 +375,7 @@ fn quad_block(x: &Mat<f64>, v: &[f64]) -> f64 {
 }
 
 /// Displacement of every node of part `p` in system axes, for system vector `q`.
-pub fn part_displacements(model: &SystemModel, p: usize, q: &[f64]) -> Vec<Vector3<f64>> {
+pub fn part_displacements(model: &SystemModel, p: usize, q: &[f64]) -> anyhow::Result<Vec<Vector3<f64>>> {
     let part = &model.parts[p];
     let nr = part.se.k.nrows;
     // System DOFs -> part coordinates (inverse rotation of the 3-groups).
@@ -388,7 +388,7 @@ pub fn part_displacements(model: &SystemModel, p: usize, q: &[f64]) -> Vec<Vecto
             ql[g[a]] = w[a];
         }
     }
-    let rec = &part.se.recovery;
+    let rec = part.se.recovery.get()?;
     let nn = part.mesh.node_count();
     let mut out = vec![Vector3::zeros(); nn];
     for (j, &qj) in ql.iter().enumerate() {
@@ -400,7 +400,7 @@ pub fn part_displacements(model: &SystemModel, p: usize, q: &[f64]) -> Vec<Vecto
             out[i] += Vector3::new(col[3 * i], col[3 * i + 1], col[3 * i + 2]) * qj;
         }
     }
-    out.into_iter().map(|u| part.rot * u).collect()
+    Ok(out.into_iter().map(|u| part.rot * u).collect())
 }
 
 /// Element mass shared evenly by its nodes: weights for classifying nodal motion.
@@ -426,7 +426,7 @@ pub fn rest_modes(model: &SystemModel, sys: &LinearSystem, basis: &ModalBasis) -
     let cm = modes_at_speed(basis, 0.0)?;
     let weights: Vec<Vec<f64>> = model.parts.iter().map(|p| lumped_node_mass(&p.mesh)).collect();
     use rayon::prelude::*;
-    let out: Vec<RestMode> = basis.frequencies_hz.par_iter().enumerate().map(|(j, &f)| {
+    let out: anyhow::Result<Vec<RestMode>> = basis.frequencies_hz.par_iter().enumerate().map(|(j, &f)| {
         let v: Vec<f64> = (0..sys.n).map(|i| basis.phi[(i, j)]).collect();
         let mut strain = Vec::new();
         let mut kinetic = Vec::new();
@@ -461,7 +461,7 @@ pub fn rest_modes(model: &SystemModel, sys: &LinearSystem, basis: &ModalBasis) -
         // Motion type from the nodal motion of every part and rigid body.
         let (mut ax, mut lat, mut circ) = (0.0, 0.0, 0.0);
         for (pi, p) in model.parts.iter().enumerate() {
-            let u = part_displacements(model, pi, &v);
+            let u = part_displacements(model, pi, &v)?;
             let w = &weights[pi];
             for (k, uk) in u.iter().enumerate() {
                 let x = p.to_system(p.mesh.coords[k]) - p0;
@@ -509,9 +509,9 @@ pub fn rest_modes(model: &SystemModel, sys: &LinearSystem, basis: &ModalBasis) -
         };
         let zeta = nearest_damped(&cm, f, 0.0).map(|m| m.1).unwrap_or(0.0);
         let zeta = if rigid { 0.0 } else { zeta };
-        RestMode { index: j + 1, frequency_hz: f, damping_ratio: zeta, kind: kind.into(), description, strain_energy: strain, kinetic_energy: kinetic }
+        Ok(RestMode { index: j + 1, frequency_hz: f, damping_ratio: zeta, kind: kind.into(), description, strain_energy: strain, kinetic_energy: kinetic })
     }).collect();
-    Ok(out)
+    out
 }
 
 /// A Campbell diagram.

@@ -33,7 +33,7 @@ pub fn plot_system_mode(model: &SystemModel, basis: &ModalBasis, mode: &RestMode
     let q: Vec<f64> = (0..basis.phi.nrows()).map(|i| basis.phi[(i, j)]).collect();
     let mut u = Vec::with_capacity(3 * mesh.coords.len());
     for pi in 0..model.parts.len() {
-        for d in part_displacements(model, pi, &q) {
+        for d in part_displacements(model, pi, &q)? {
             u.extend_from_slice(&[d.x, d.y, d.z]);
         }
     }

@@ -25,3 +25,5 @@ pub mod study;
 pub mod connectors;
 pub mod dynamics;
 pub mod updating;
+pub mod multibody;
+pub mod report;

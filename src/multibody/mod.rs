@@ -1,0 +1,1 @@
+//! Floating-frame multibody formulation: flexible superelement bodies with large rotations.

@@ -1,0 +1,1 @@
+//! Report pages (PNG) and their index.html for analyses and studies.

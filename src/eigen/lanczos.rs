@@ -193,6 +193,9 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// The sparse operators of one shift-invert run.
 struct Ops<'a> {
     m: SparseColMatRef<'a, usize, f64>,
+    /// M as a dense matrix when it is small and dense enough that a dense product is far
+    /// faster than the sparse one (assembled systems of dense superelement blocks).
+    m_dense: Option<Mat<f64>>,
     factor: &'a SymFactor,
     par: Par,
     n_solves: usize,
@@ -204,33 +207,36 @@ struct Ops<'a> {
 impl Ops<'_> {
     fn m_mul(&self, x: MatRef<'_, f64>) -> Mat<f64> {
         let mut y = Mat::zeros(x.nrows(), x.ncols());
-        sparse_dense_matmul(y.as_mut(), Accum::Replace, self.m, x, 1.0, self.par);
+        match &self.m_dense {
+            Some(md) => matmul(y.as_mut(), Accum::Replace, md.as_ref(), x, 1.0, self.par),
+            None => sparse_dense_matmul(y.as_mut(), Accum::Replace, self.m, x, 1.0, self.par),
+        }
         y
     }
 
-    /// Block M-orthonormalization by Cholesky QR, twice (one sparse product for the block).
-    /// Returns None when the block is too ill-conditioned (deflation), so that the caller
-    /// falls back to column-wise Gram-Schmidt with replacement.
-    fn chol_qr2(&self, x: &Mat<f64>, pre: &[f64]) -> Option<(Mat<f64>, Mat<f64>)> {
+    /// Block M-orthonormalization by Cholesky QR, twice, given the block `x` and `mx = M x`
+    /// (the only sparse product of a Lanczos step). `pre` holds the Euclidean column norms
+    /// before the projection. Returns None when the block is too ill-conditioned (deflation),
+    /// so that the caller falls back to column-wise Gram-Schmidt with replacement.
+    fn chol_qr2(&self, x: &Mat<f64>, mx: &Mat<f64>, pre: &[f64]) -> Option<(Mat<f64>, Mat<f64>)> {
         let b = x.ncols();
         if b == 0 {
             return None;
         }
-        let pre_max = pre.iter().fold(0.0f64, |a, &v| a.max(v));
         let mut q = x.clone();
-        let mut mq = self.m_mul(x.as_ref());
+        let mut mq = mx.clone();
         // Column scaling first, so that only true near-dependence (not different column
         // norms) triggers the fallback.
         for j in 0..b {
+            let e2 = q.col_as_slice(j).iter().map(|v| v * v).sum::<f64>().sqrt();
             let nj = dot(q.col_as_slice(j), mq.col_as_slice(j)).max(0.0).sqrt();
-            if !(nj > 1e-10 * pre[j]) || nj == 0.0 {
+            if !(e2 > 1e-10 * pre[j]) || nj == 0.0 {
                 return None;
             }
             let inv = 1.0 / nj;
             q.col_as_slice_mut(j).iter_mut().for_each(|v| *v *= inv);
             mq.col_as_slice_mut(j).iter_mut().for_each(|v| *v *= inv);
         }
-        let _ = pre_max;
         for pass in 0..2 {
             let g0 = q.transpose() * &mq;
             let g = Mat::from_fn(b, b, |i, j| 0.5 * (g0[(i, j)] + g0[(j, i)]));
@@ -259,9 +265,9 @@ impl Ops<'_> {
     /// vectors once, then dropped. Returns (Q, MQ).
     fn orthonormalize(&self, mut x: Mat<f64>, bases: &[(MatRef<'_, f64>, MatRef<'_, f64>)], rng: &mut Rng) -> (Mat<f64>, Mat<f64>) {
         let n = x.nrows();
-        let pre_m = self.m_mul(x.as_ref());
-        let pre: Vec<f64> = (0..x.ncols()).map(|j| dot(x.col_as_slice(j), pre_m.col_as_slice(j)).max(0.0).sqrt()).collect();
-        drop(pre_m);
+        // Deflation is judged on Euclidean norms, so no sparse product is spent before the
+        // projection; M x is formed once, after it.
+        let pre: Vec<f64> = (0..x.ncols()).map(|j| x.col_as_slice(j).iter().map(|v| v * v).sum::<f64>().sqrt()).collect();
         let project = |x: &mut Mat<f64>| {
             for _pass in 0..2 {
                 for (v, mv) in bases {
@@ -275,14 +281,14 @@ impl Ops<'_> {
             }
         };
         project(&mut x);
-        if let Some(out) = self.chol_qr2(&x, &pre) {
+        let mx_block = self.m_mul(x.as_ref());
+        if let Some(out) = self.chol_qr2(&x, &mx_block, &pre) {
             return out;
         }
         let mut q: Vec<Vec<f64>> = Vec::new();
         let mut mq: Vec<Vec<f64>> = Vec::new();
-        // M x for the whole (projected) block in one sparse product; Gram-Schmidt then updates
-        // x and M x together (M (x - c q) = M x - c M q), so no sparse product per column.
-        let mx_block = self.m_mul(x.as_ref());
+        // Gram-Schmidt updates x and M x together (M (x - c q) = M x - c M q), so no sparse
+        // product per column.
         for j in 0..x.ncols() {
             let mut r: Vec<f64> = x.col_as_slice(j).to_vec();
             let mut rm: Vec<f64> = mx_block.col_as_slice(j).to_vec();
@@ -291,8 +297,7 @@ impl Ops<'_> {
                 if attempt == 1 {
                     // Replace a deflated direction by a random one, orthogonalized afresh.
                     let mut rnd = rng.mat(n, 1);
-                    let rm0 = self.m_mul(rnd.as_ref());
-                    ref_norm = dot(rnd.col_as_slice(0), rm0.col_as_slice(0)).max(0.0).sqrt();
+                    ref_norm = rnd.col_as_slice(0).iter().map(|v| v * v).sum::<f64>().sqrt();
                     project(&mut rnd);
                     r = rnd.col_as_slice(0).to_vec();
                     rm = self.m_mul(rnd.as_ref()).col_as_slice(0).to_vec();
@@ -305,7 +310,8 @@ impl Ops<'_> {
                     }
                 }
                 let nr = dot(&r, &rm).max(0.0).sqrt();
-                if nr > 1e-10 * ref_norm && nr > 0.0 {
+                let e2 = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if e2 > 1e-10 * ref_norm && nr > 0.0 {
                     let inv = 1.0 / nr;
                     q.push(r.iter().map(|a| a * inv).collect());
                     mq.push(rm.iter().map(|a| a * inv).collect());
@@ -535,7 +541,10 @@ pub fn solve_generalized(
     let tol = if opts.tol > 0.0 { opts.tol } else { 1e-10 };
     // Tall-skinny dense products and M products are memory-bound: sequential is as fast on
     // 2 cores and does not suffer when the machine is oversubscribed (measured).
-    let mut ops = Ops { m, factor: &factor, par: default_par(), n_solves: 0, t_solve: 0.0, t_orth: 0.0, t_rr: 0.0 };
+    // A dense M (at most 200 MB) pays off above about 15 % fill: the dense product
+    // streams contiguous memory at several times the speed of the scattered sparse one.
+    let m_dense = (n <= 5000 && m.compute_nnz() as f64 > 0.15 * (n * n) as f64).then(|| m.to_dense());
+    let mut ops = Ops { m, m_dense, factor: &factor, par: default_par(), n_solves: 0, t_solve: 0.0, t_orth: 0.0, t_rr: 0.0 };
 
     // Found eigenpairs (unsorted until assembled).
     let mut lambdas: Vec<f64> = Vec::new();

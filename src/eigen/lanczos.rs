@@ -209,7 +209,7 @@ impl Ops<'_> {
         let mut y = Mat::zeros(x.nrows(), x.ncols());
         match &self.m_dense {
             Some(md) => matmul(y.as_mut(), Accum::Replace, md.as_ref(), x, 1.0, self.par),
-            None => sparse_dense_matmul(y.as_mut(), Accum::Replace, self.m, x, 1.0, self.par),
+            None => return super::spmm::symmetric_times_block(self.m, x),
         }
         y
     }
@@ -476,6 +476,18 @@ pub fn solve_generalized(
     m: &faer::sparse::SparseColMat<usize, f64>,
     opts: &EigenOptions,
 ) -> Result<EigenSolution> {
+    solve_generalized_with(k, m, opts, None)
+}
+
+/// [`solve_generalized`] for a positive definite `k` whose Cholesky factor the caller already
+/// has (a Craig-Bampton interior problem, factorized for the constraint modes): the shift is
+/// zero and no second factorization is made. `None` factorizes `K - sigma M` as usual.
+pub fn solve_generalized_with(
+    k: &faer::sparse::SparseColMat<usize, f64>,
+    m: &faer::sparse::SparseColMat<usize, f64>,
+    opts: &EigenOptions,
+    k_factor: Option<&SymFactor>,
+) -> Result<EigenSolution> {
     let (k, m) = (k.rb(), m.rb());
     let n = k.nrows();
     let par = default_par();
@@ -500,9 +512,10 @@ pub fn solve_generalized(
         fmax_count = Some(c);
     }
     let want = opts.n_modes.max(fmax_count.unwrap_or(0)).min(n);
-    let sigma = match opts.shift_hz {
-        Some(f) => hz_to_lambda(f),
-        None => -1e-8 * lscale,
+    let sigma = match (k_factor, opts.shift_hz) {
+        (Some(_), _) => 0.0,
+        (None, Some(f)) => hz_to_lambda(f),
+        (None, None) => -1e-8 * lscale,
     };
     if want == 0 {
         return Ok(EigenSolution {
@@ -518,10 +531,17 @@ pub fn solve_generalized(
         });
     }
     let t = Instant::now();
+    let owned_factor;
+    let factor: &SymFactor = if let Some(f) = k_factor {
+        if f.symbolic().n() != n {
+            bail!("eigen: the given factor is of order {}, K of order {n}", f.symbolic().n());
+        }
+        f
+    } else {
     let a = pat.shifted(k, m, sigma)?;
     // The shift must lie below the wanted modes (the lowest are sought as the largest
     // theta), so K - sigma M must be positive definite.
-    let factor = match SymFactor::cholesky(&sym, a.rb()) {
+    owned_factor = match SymFactor::cholesky(&sym, a.rb()) {
         Ok(f) => f,
         Err(e) => match opts.shift_hz {
             Some(f) => bail!(
@@ -533,6 +553,8 @@ pub fn solve_generalized(
         },
     };
     drop(a);
+    &owned_factor
+    };
     tm.factor = t.elapsed().as_secs_f64();
     if opts.verbose {
         eprintln!("eigen: sigma = {sigma:.3e}, factor ({:?}) {:.2} s", factor.kind(), tm.factor);
@@ -544,7 +566,7 @@ pub fn solve_generalized(
     // A dense M (at most 200 MB) pays off above about 15 % fill: the dense product
     // streams contiguous memory at several times the speed of the scattered sparse one.
     let m_dense = (n <= 5000 && m.compute_nnz() as f64 > 0.15 * (n * n) as f64).then(|| m.to_dense());
-    let mut ops = Ops { m, m_dense, factor: &factor, par: default_par(), n_solves: 0, t_solve: 0.0, t_orth: 0.0, t_rr: 0.0 };
+    let mut ops = Ops { m, m_dense, factor, par: default_par(), n_solves: 0, t_solve: 0.0, t_orth: 0.0, t_rr: 0.0 };
 
     // Found eigenpairs (unsorted until assembled).
     let mut lambdas: Vec<f64> = Vec::new();

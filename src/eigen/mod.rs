@@ -3,6 +3,7 @@
 
 pub mod dense;
 pub mod factor;
+pub mod spmm;
 pub mod lanczos;
 pub mod testproblems;
 

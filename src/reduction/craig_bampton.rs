@@ -11,7 +11,7 @@ use super::coupling::{CouplingTransform, Interface, InterfaceDofs, build_transfo
 use super::dense::DenseMatrix;
 use crate::dof_partition::{DofSubset, sub_block};
 use crate::eigen::factor::{SymFactor, SymbolicFactor};
-use crate::eigen::lanczos::{EigenOptions, solve_generalized};
+use crate::eigen::lanczos::{EigenOptions, solve_generalized_with};
 use crate::mesh::Mesh;
 use faer::Mat;
 use faer::sparse::SparseColMat;
@@ -394,7 +394,7 @@ pub fn reduce(
     let (phi, freqs) = if matches!(settings.modes, ModeSelection::Count(0)) {
         (Mat::<f64>::zeros(interior.len(), 0), Vec::new())
     } else {
-        let sol = solve_generalized(&k_ii, &m_ii, &EigenOptions { verbose, ..opts })?;
+        let sol = solve_generalized_with(&k_ii, &m_ii, &EigenOptions { verbose, ..opts }, Some(&fac))?;
         let mut keep = sol.eigenvalues.len();
         if let ModeSelection::Count(n) = settings.modes {
             keep = keep.min(n);

@@ -96,9 +96,11 @@ struct Case {
 
 const SIMO: Case = Case { len: 10.0, e: 7e10, area: 4e-4, inertia: 2e-7, rho: 3000.0, ws: 6.0, t_ramp: 15.0 };
 
-/// Wu & Haug: EA, EI and rho A given; E = 7e10 chosen, so A = EA/E, I = EI/E, rho = rho A / A.
+/// Wu & Haug: EA, EI and rho A given, which fix h = sqrt(12 EI / EA) = 36.8 mm; E = 7e9 is
+/// chosen (A = EA/E, I = EI/E, rho = rho A / A) so that b = 19.5 mm: with E = 7e10 the 2 mm
+/// strip's out-of-plane modes crowd the low spectrum (the Lanczos run did not converge).
 fn wu_haug() -> Case {
-    let e = 7e10;
+    let e = 7e9;
     let area = 5.03e6 / e;
     Case { len: 8.0, e, area, inertia: 566.6 / e, rho: 0.2019 / area, ws: 4.0, t_ramp: 15.0 }
 }
@@ -217,23 +219,38 @@ fn spinup_beam_simo_vu_quoc() {
     }
     assert!((vmin / -0.5738 - 1.0).abs() < 0.03, "minimum {vmin} vs -0.5738");
     assert!((tmin - 6.76).abs() < 0.3, "time of the minimum {tmin} vs 6.76 s");
+    // Steady axial elongation 5.14e-4 m (reference README) once the speed is constant.
+    let u_end = at(&hist, 15.0, 1);
+    println!("axial tip displacement at 15 s: {u_end:.4e} m (reference steady elongation 5.14e-4 m)");
+    assert!((u_end / 5.14e-4 - 1.0).abs() < 0.02, "axial elongation {u_end}");
     for (t, r) in table {
         // The table values, within 3 % of the peak deflection.
         assert!((at(&hist, t, 2) - r).abs() < 0.03 * 0.5738, "t = {t}: {} vs {r}", at(&hist, t, 2));
     }
 
     // Without stress stiffening: the spin softening overcomes the bending stiffness once the
-    // speed passes the first bending frequency (theta' = 3.798 rad/s at t = 8.5 s).
+    // speed passes the first bending frequency 3.798 rad/s (at t_c = 8.51 s). Before it the
+    // deflection is large but bounded (quasi-static 1/(w1^2 - Omega^2) growth); after it, it
+    // grows exponentially: the observer stops the run at |v| = 1000 m.
+    let law = angle_law(SIMO.ws, SIMO.t_ramp);
+    let (mut lo, mut hi) = (0.0, SIMO.t_ramp);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if law(mid).1 < 3.798 { lo = mid } else { hi = mid }
+    }
+    let t_c = lo;
     let (hist, status, stats) = run(&SIMO, &se, &tip, false, 0.01, 15.0);
     let last = hist.last().copied().unwrap_or([0.0; 3]);
-    let vmax_before = hist.iter().filter(|r| r[0] < 8.0).fold(0.0f64, |m, r| m.max(r[2].abs()));
+    let vmax_before = hist.iter().filter(|r| r[0] < t_c).fold(0.0f64, |m, r| m.max(r[2].abs()));
+    let t_5m = hist.iter().find(|r| r[2].abs() > 5.0).map(|r| r[0]).unwrap_or(f64::INFINITY);
     println!(
-        "without stress stiffening: {status:?}; {stats}; |v| <= {vmax_before:.3} m before t = 8 s, v = {:.3e} m at t = {:.2} s",
+        "without stress stiffening: {status:?}; {stats}; speed passes 3.798 rad/s at t = {t_c:.3} s; |v| <= {vmax_before:.3} m before it; |v| > 5 m from t = {t_5m:.2} s; v = {:.3e} m at t = {:.2} s",
         last[2], last[0]
     );
-    assert!(vmax_before < 2.0, "the unstiffened run should follow closely until the speed passes 3.798 rad/s");
+    assert!(vmax_before < 5.0, "the unstiffened run should stay bounded until the speed passes 3.798 rad/s");
+    assert!(t_5m > t_c, "deflection above 5 m at {t_5m} s before the critical speed at {t_c} s");
     assert!(
-        last[2].abs() > 10.0 || !status.is_completed(),
+        last[2].abs() > 100.0 && last[0] < 15.0,
         "without stress stiffening the deflection should diverge: {} m at {} s",
         last[2],
         last[0]
@@ -279,5 +296,12 @@ fn spinup_beam_wu_haug_history() {
         println!("t = {t:4.1}: v = {:.5} (ref {:.5}), u = {:.4e} (ref {:.4e})", at(&hist, t, 2), at(&refh, t, 2), at(&hist, t, 1), at(&refh, t, 1));
     }
     assert!((vmin / -0.5337 - 1.0).abs() < 0.03, "minimum {vmin} vs -0.5337");
-    assert!(rms < 0.02 * vpk && emax < 0.05 * vpk, "RMS {rms} max {emax} (peak {vpk})");
+    // The reference is a geometrically exact beam; this body is linear in the floating frame
+    // with first-order (centrifugal) stress stiffening. What it lacks, the foreshortening of
+    // the bent beam (axial -v^2/L, about -1.3e-2 m at t = 5 s in the reference's u), changes v
+    // by O((v/L)^2) ~ 0.5 %: tolerances 0.5 % (RMS) and 1 % (max) of the peak deflection.
+    assert!(rms < 0.005 * vpk && emax < 0.01 * vpk, "RMS {rms} max {emax} (peak {vpk})");
+    // After the spin-up the deflection is small and the axial stretch is the centrifugal one.
+    let (u_end, u_ref) = (at(&hist, t_end, 1), at(&refh, t_end, 1));
+    assert!((u_end / u_ref - 1.0).abs() < 0.05, "steady axial stretch {u_end} vs {u_ref}");
 }

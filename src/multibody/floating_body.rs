@@ -38,6 +38,9 @@ use crate::reduction::craig_bampton::Superelement;
 /// Frame angle, rate and acceleration `(theta, theta', theta'')` at a time.
 pub type AngleLaw = Box<dyn Fn(f64) -> (f64, f64, f64) + Send + Sync>;
 
+/// Frame rotation `A`, angular velocity and angular acceleration (both in frame axes) at a time.
+pub type RotationLaw = Box<dyn Fn(f64) -> (Matrix3<f64>, Vector3<f64>, Vector3<f64>) + Send + Sync>;
+
 /// How the frame moves.
 pub enum FrameMotion {
     /// Free floating frame: position and rotation are unknowns (6 DOFs).
@@ -50,6 +53,18 @@ pub enum FrameMotion {
         /// The angle law.
         angle: AngleLaw,
     },
+    /// Frame origin fixed at the inertial origin, general rotation prescribed (e.g. a shaft
+    /// tumbling in an inclined bore); only the elastic coordinates are unknowns.
+    PrescribedRotation(RotationLaw),
+}
+
+/// The frame's motion at one state: rotation, origin acceleration (inertial), angular velocity
+/// and acceleration (frame axes).
+struct FrameState {
+    a: Matrix3<f64>,
+    rdd: Vector3<f64>,
+    w: Vector3<f64>,
+    wd: Vector3<f64>,
 }
 
 /// The kinematic quantities of one state that the residual, the mass matrix and the momenta
@@ -235,6 +250,7 @@ impl FloatingBody {
         match &self.motion {
             FrameMotion::Free => Matrix3::from_fn(|i, k| q[3 + 3 * i + k]),
             FrameMotion::Prescribed { axis, angle } => so3::exp(&(Vector3::from(*axis) * angle(t).0)),
+            FrameMotion::PrescribedRotation(law) => law(t).0,
         }
     }
 
@@ -295,16 +311,58 @@ impl FloatingBody {
         Kin { h, s, j, m_wq }
     }
 
-    /// Frame angular velocity (frame axes) and its rate at time `t` for velocity `v`, `a`.
-    fn omega(&self, t: f64, v: &[f64], acc: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
+    /// The frame's motion at time `t` for velocity `v` and acceleration `acc`.
+    fn frame_state(&self, t: f64, q: &[f64], v: &[f64], acc: &[f64]) -> FrameState {
         match &self.motion {
-            FrameMotion::Free => (Vector3::new(v[3], v[4], v[5]), Vector3::new(acc[3], acc[4], acc[5])),
+            FrameMotion::Free => FrameState {
+                a: Matrix3::from_fn(|i, k| q[3 + 3 * i + k]),
+                rdd: Vector3::new(acc[0], acc[1], acc[2]),
+                w: Vector3::new(v[3], v[4], v[5]),
+                wd: Vector3::new(acc[3], acc[4], acc[5]),
+            },
             FrameMotion::Prescribed { axis, angle } => {
-                let (_, w, wd) = angle(t);
+                let (th, w, wd) = angle(t);
                 let e = Vector3::from(*axis);
-                (e * w, e * wd)
+                FrameState { a: so3::exp(&(e * th)), rdd: Vector3::zeros(), w: e * w, wd: e * wd }
+            }
+            FrameMotion::PrescribedRotation(law) => {
+                let (a, w, wd) = law(t);
+                FrameState { a, rdd: Vector3::zeros(), w, wd }
             }
         }
+    }
+
+    /// Force (inertial axes) and moment about the frame origin (frame axes) of the frame
+    /// equations: inertia forces minus nothing else, i.e. what a support must apply to the body
+    /// at the frame origin to produce this motion.
+    fn frame_rows(&self, k: &Kin, f: &FrameState, qd: &DVector<f64>, qdd: &DVector<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let (a, rdd, w, wd) = (&f.a, f.rdd, f.w, f.wd);
+        let rdd_b = a.transpose() * rdd;
+        let v3 = |x: DVector<f64>| Vector3::new(x[0], x[1], x[2]);
+        let sqd = v3(&self.s_bar * qd);
+        let sqdd = v3(&self.s_bar * qdd);
+        let force = rdd * self.mass + a * (wd.cross(&k.s) + sqdd + w.cross(&w.cross(&k.s)) + w.cross(&sqd) * 2.0);
+        // C_ab = int rho b_a u'_b.
+        let cm = Matrix3::from_fn(|aa, bb| k.h[aa][bb].dot(qd));
+        let moment = k.s.cross(&rdd_b)
+            + k.j * wd
+            + v3(&k.m_wq * qdd)
+            + w.cross(&(k.j * w))
+            + (w * cm.trace() - cm.transpose() * w) * 2.0;
+        (force, moment)
+    }
+
+    /// Support force (inertial axes) and moment about the frame origin (frame axes) that hold
+    /// a body with prescribed frame motion on its path (bearing reactions); for a free body the
+    /// frame residual (zero at convergence).
+    pub fn frame_reactions(&self, t: f64, q: &[f64], v: &[f64], acc: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
+        let (oq, ov) = (self.off_q(), self.off_v());
+        let qe = DVector::from_column_slice(&q[oq..]);
+        let qd = DVector::from_column_slice(&v[ov..]);
+        let qdd = DVector::from_column_slice(&acc[ov..]);
+        let k = self.kinematics(&qe);
+        let f = self.frame_state(t, q, v, acc);
+        self.frame_rows(&k, &f, &qd, &qdd)
     }
 
     /// Stress-stiffening matrix for the angular velocity `w` (zero-sized if off).
@@ -361,13 +419,19 @@ impl FloatingBody {
         let qd = DVector::from_column_slice(&v[ov..]);
         let qdd = DVector::from_column_slice(&acc[ov..]);
         let k = self.kinematics(&qe);
-        let (w, wd) = self.omega(t, v, acc);
+        let f = self.frame_state(t, q, v, acc);
+        let (w, wd) = (f.w, f.wd);
         let ne = qe.len();
         // Elastic equation.
+        let rdd_b = f.a.transpose() * f.rdd;
         let mut rq = &self.m_ee * &qdd + &self.k_ee * &qe + k.m_wq.transpose() * wd;
+        if rdd_b != Vector3::zeros() {
+            rq += self.s_bar.transpose() * DVector::from_column_slice(rdd_b.as_slice());
+        }
         let w2 = w.norm_squared();
         for b in 0..3 {
             for d in 0..3 {
+                // Centrifugal: sum (w_b w_d - |w|^2 delta_bd) R_b^T M_s b_d.
                 let c = w[b] * w[d] - if b == d { w2 } else { 0.0 };
                 if c != 0.0 {
                     rq.axpy(c, &k.h[d][b], 1.0);
@@ -383,22 +447,7 @@ impl FloatingBody {
             rq.gemv(1.0, &ks, &qe, 1.0);
         }
         if self.is_free() {
-            let a = self.frame_rotation(t, q);
-            let rdd = Vector3::new(acc[0], acc[1], acc[2]);
-            let rdd_b = a.transpose() * rdd;
-            let sqd = &self.s_bar * &qd;
-            let sqd = Vector3::new(sqd[0], sqd[1], sqd[2]);
-            let sqdd = &self.s_bar * &qdd;
-            let sqdd = Vector3::new(sqdd[0], sqdd[1], sqdd[2]);
-            let rr = rdd * self.mass + a * (wd.cross(&k.s) + sqdd + w.cross(&w.cross(&k.s)) + w.cross(&sqd) * 2.0);
-            let cm = Matrix3::from_fn(|aa, bb| k.h[aa][bb].dot(&qd));
-            let mwq_qdd = &k.m_wq * &qdd;
-            let rw = k.s.cross(&rdd_b)
-                + k.j * wd
-                + Vector3::new(mwq_qdd[0], mwq_qdd[1], mwq_qdd[2])
-                + w.cross(&(k.j * w))
-                + (w * cm.trace() - cm.transpose() * w) * 2.0;
-            rq += self.s_bar.transpose() * DVector::from_column_slice(rdd_b.as_slice());
+            let (rr, rw) = self.frame_rows(&k, &f, &qd, &qdd);
             for i in 0..3 {
                 res[i] = rr[i];
                 res[3 + i] = rw[i];
@@ -422,7 +471,7 @@ impl FloatingBody {
         } else {
             (Vector3::zeros(), Vector3::zeros())
         };
-        let (w, _) = self.omega(t, v, v);
+        let w = self.frame_state(t, q, v, v).w;
         let sqd = &self.s_bar * &qd;
         let sqd = Vector3::new(sqd[0], sqd[1], sqd[2]);
         let p = rd * self.mass + a * (w.cross(&k.s) + sqd);

@@ -7,4 +7,4 @@
 
 mod floating_body;
 
-pub use floating_body::{AngleLaw, FloatingBody, FrameMotion};
+pub use floating_body::{AngleLaw, FloatingBody, FrameMotion, RotationLaw};

@@ -17,7 +17,7 @@ use rotorcms::multibody::{FloatingBody, FrameMotion};
 use rotorcms::reduction::coupling::{CouplingKind, Interface};
 use rotorcms::reduction::craig_bampton::{ModeSelection, ReductionSettings, Superelement, reduce};
 
-/// A short thick tube (OD 0.3 m, ID 0.1 m, length 0.05 m) of a soft polymer-like material
+/// A short thick tube (OD 0.3 m, ID 0.1 m, length 0.05 m) of a soft material
 /// (E = 20 MPa, rubber-like) so the elastic modes (45-220 Hz) are within an order of
 /// magnitude of the spin (8 Hz) and the elastic motion carries a visible share of the energy.
 fn rotor(modes: usize) -> Superelement {

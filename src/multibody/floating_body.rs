@@ -281,6 +281,7 @@ impl FloatingBody {
         Ok(d)
     }
 
+    #[allow(clippy::needless_range_loop)] // tensor index notation
     fn kinematics(&self, q: &DVector<f64>) -> Kin {
         let h: [[DVector<f64>; 3]; 3] = std::array::from_fn(|a| {
             std::array::from_fn(|b| &self.qx[3 * b + a] + &self.p[3 * b + a] * q)
@@ -585,14 +586,13 @@ impl DynamicProblem for FloatingBody {
         format!("floating body '{}' {what} (DOF {worst}): residual {:.3e}", self.name, r.get(worst).copied().unwrap_or(0.0))
     }
     fn energy(&self, t: f64, q: &[f64], v: &[f64]) -> Option<Energy> {
-        let n = self.ndof();
-        let mut m = faer::Mat::<f64>::zeros(n, n);
-        let (oq, ov) = (self.off_q(), self.off_v());
-        // Prescribed frame: the kinetic energy of the relative motion plus the frame's share
-        // would need the full velocity; report it for the free body only.
+        // A prescribed frame exchanges energy with its drive: report the free body only.
         if !self.is_free() {
             return None;
         }
+        let n = self.ndof();
+        let mut m = faer::Mat::<f64>::zeros(n, n);
+        let oq = self.off_q();
         self.mass_matrix(t, q, m.as_mut());
         let mut kin = 0.0;
         for j in 0..n {
@@ -601,7 +601,6 @@ impl DynamicProblem for FloatingBody {
             }
         }
         let qe = DVector::from_column_slice(&q[oq..]);
-        let _ = ov;
         let pot = 0.5 * qe.dot(&(&self.k_ee * &qe));
         Some(Energy { kinetic: kin, potential: pot })
     }

@@ -198,3 +198,38 @@ fn torque_free_flexible_rotor_conserves_energy_and_momentum() {
     println!("{line}");
     assert!(de < 1e-3 && dl < 1e-3, "with stress stiffening: energy {de:.2e} angular momentum {dl:.2e}");
 }
+
+/// With a prescribed constant spin Omega about z the elastic equations are the rotating-frame
+/// equations of `RotatingInvariants` (verified against the full mesh in
+/// tests/rotating_superelement.rs): M_t = M_ee, C_t = 2 Omega G(e), K_t = K_ee + Omega^2
+/// (K_sigma(e) - S(e)), and the residual at rest is -Omega^2 f(e) (the centrifugal load).
+#[test]
+fn prescribed_spin_matches_rotating_frame_operators() {
+    let se = rotor(4);
+    let omega = 40.0;
+    let motion = FrameMotion::Prescribed { axis: [0.0, 0.0, 1.0], angle: Box::new(move |t| (omega * t, omega, 0.0)) };
+    let mut b = FloatingBody::new(&se, "hub", motion).unwrap().with_stress_stiffening(true).unwrap();
+    let n = b.ndof();
+    let keep = b.elastic_dofs().to_vec();
+    let inv = se.rotating.as_ref().unwrap();
+    let e = [0.0, 0.0, 1.0];
+    let sub = |m: &Mat<f64>| Mat::from_fn(n, n, |i, j| m[(keep[i], keep[j])]);
+    let (g, s, ks) = (sub(&inv.gyroscopic(e).unwrap()), sub(&inv.spin_softening(e).unwrap()), sub(&inv.stress_stiffening(e).unwrap()));
+    let (kk, mm) = (sub(&se.k.to_faer()), sub(&se.m.to_faer()));
+    let zeros = vec![0.0; n];
+    let (mut kt, mut ct, mut mt) = (Mat::zeros(n, n), Mat::zeros(n, n), Mat::zeros(n, n));
+    b.tangent(0.3, &zeros, &zeros, &zeros, kt.as_mut(), ct.as_mut(), mt.as_mut());
+    let w2 = omega * omega;
+    let k_ref = &kk + &((&ks - &s) * faer::Scale(w2));
+    let c_ref = &g * faer::Scale(2.0 * omega);
+    let rel = |a: &Mat<f64>, b: &Mat<f64>| (a - b).norm_max() / b.norm_max();
+    let (ek, ec, em) = (rel(&kt, &k_ref), rel(&ct, &c_ref), rel(&mt, &mm));
+    // Centrifugal load f(e) = sum (delta_ab - e_a e_b) q_ab.
+    let f: Vec<f64> = keep.iter().map(|&i| inv.q[0][i] + inv.q[4][i]).collect();
+    let mut r = vec![0.0; n];
+    b.residual(0.3, &zeros, &zeros, &zeros, &mut r);
+    let fmax = f.iter().fold(0.0f64, |m, x| m.max(x.abs())) * w2;
+    let ef = r.iter().zip(&f).fold(0.0f64, |m, (ri, fi)| m.max((ri + w2 * fi).abs())) / fmax;
+    println!("prescribed spin {omega} rad/s: K_t {ek:.2e}, C_t {ec:.2e}, M_t {em:.2e}, centrifugal load {ef:.2e} (relative max-norm differences)");
+    assert!(ek < 1e-8 && ec < 1e-8 && em < 1e-12 && ef < 1e-12, "K {ek:.2e} C {ec:.2e} M {em:.2e} f {ef:.2e}");
+}

@@ -233,3 +233,39 @@ fn prescribed_spin_matches_rotating_frame_operators() {
     println!("prescribed spin {omega} rad/s: K_t {ek:.2e}, C_t {ec:.2e}, M_t {em:.2e}, centrifugal load {ef:.2e} (relative max-norm differences)");
     assert!(ek < 1e-8 && ec < 1e-8 && em < 1e-12 && ef < 1e-12, "K {ek:.2e} C {ec:.2e} M {em:.2e} f {ef:.2e}");
 }
+
+/// Under uniform gravity the free flexible rotor's linear momentum grows as m g t exactly in
+/// continuous time and its energy (with the gravity potential -g . m x_c) is conserved.
+#[test]
+fn free_rotor_under_gravity() {
+    let se = rotor(4);
+    let g = [0.0, -9.81, 0.0];
+    let mut b = FloatingBody::new(&se, "hub", FrameMotion::Free).unwrap().with_gravity(g).unwrap();
+    let omega = 50.0;
+    let (q0, v0) = initial(&b, &se, &Matrix3::identity(), [0.01 * omega, -0.005 * omega, omega]);
+    let t_end = 20.0 * std::f64::consts::TAU / omega;
+    let mut opts = Options::new(1.0, 1e-3, t_end).unwrap();
+    opts.record_every = 50;
+    opts.record_states = false;
+    opts.newton.theta_max = 0.5;
+    opts.newton.slow_step_iterations = 8;
+    opts.newton.max_iter_per_factor = 30;
+    opts.newton.max_iter = 40;
+    let mut it = Integrator::new(&mut b, opts, 0.0, &q0, &v0, None).unwrap();
+    let res = it.run(&mut b);
+    assert!(res.status.is_completed(), "{:?}", res.status);
+    let m = b.mass();
+    let e0 = res.history.energy[0].unwrap().total();
+    let p0 = res.history.momentum[0].clone().unwrap();
+    let (mut de, mut dp) = (0.0f64, 0.0f64);
+    let scale = m * 9.81 * t_end;
+    for ((t, e), p) in res.history.t.iter().zip(&res.history.energy).zip(&res.history.momentum) {
+        let (e, p) = (e.unwrap().total(), p.clone().unwrap());
+        de = de.max((e - e0).abs() / e0);
+        for d in 0..3 {
+            dp = dp.max((p[d] - p0[d] - m * g[d] * t).abs() / scale);
+        }
+    }
+    println!("gravity, 20 revolutions (fall {:.2} m): max rel energy error {de:.2e}, max |p - p0 - m g t| / (m g t_end) {dp:.2e}; {}", 0.5 * 9.81 * t_end * t_end, res.stats);
+    assert!(de < 1e-4 && dp < 1e-4, "energy {de:.2e} momentum {dp:.2e}");
+}

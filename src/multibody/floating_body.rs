@@ -19,6 +19,8 @@
 //! current angular velocity (it is switchable; it is computed with the frame interface held,
 //! which is the frame condition used here).
 //!
+//! Uniform gravity is optional ([`FloatingBody::with_gravity`]).
+//!
 //! Velocities: `[r' (inertial), omega (frame axes), q']`; configuration
 //! `[r, A row-major, q]` with the right update `A exp(delta)` (as [`crate::dynamics::RigidBody`]
 //! with body axes). With a prescribed frame rotation only `q` remains.
@@ -102,6 +104,8 @@ pub struct FloatingBody {
     kg: Vec<DMatrix<f64>>,
     /// Include centrifugal stress stiffening `sum W_ab(omega) K_ab`.
     pub stress_stiffening: bool,
+    /// Uniform gravity acceleration (inertial axes); zero by default.
+    pub gravity: Vector3<f64>,
     /// How the frame moves.
     pub motion: FrameMotion,
 }
@@ -182,6 +186,7 @@ impl FloatingBody {
             k_ee,
             kg,
             stress_stiffening: false,
+            gravity: Vector3::zeros(),
             motion,
         })
     }
@@ -197,6 +202,15 @@ impl FloatingBody {
             .into());
         }
         self.stress_stiffening = on;
+        Ok(self)
+    }
+
+    /// Set a uniform gravity acceleration (inertial axes, builder style).
+    pub fn with_gravity(mut self, g: [f64; 3]) -> anyhow::Result<Self> {
+        if g.iter().any(|x| !x.is_finite()) {
+            return Err(InputError::Entity(format!("floating body '{}': gravity {g:?} not finite", self.name)).into());
+        }
+        self.gravity = Vector3::from(g);
         Ok(self)
     }
 
@@ -342,14 +356,18 @@ impl FloatingBody {
         let v3 = |x: DVector<f64>| Vector3::new(x[0], x[1], x[2]);
         let sqd = v3(&self.s_bar * qd);
         let sqdd = v3(&self.s_bar * qdd);
-        let force = rdd * self.mass + a * (wd.cross(&k.s) + sqdd + w.cross(&w.cross(&k.s)) + w.cross(&sqd) * 2.0);
+        // Gravity acts as -m g on the frame origin and -S x A^T g about it.
+        let g_b = a.transpose() * self.gravity;
+        let force = rdd * self.mass + a * (wd.cross(&k.s) + sqdd + w.cross(&w.cross(&k.s)) + w.cross(&sqd) * 2.0)
+            - self.gravity * self.mass;
         // C_ab = int rho b_a u'_b.
         let cm = Matrix3::from_fn(|aa, bb| k.h[aa][bb].dot(qd));
         let moment = k.s.cross(&rdd_b)
             + k.j * wd
             + v3(&k.m_wq * qdd)
             + w.cross(&(k.j * w))
-            + (w * cm.trace() - cm.transpose() * w) * 2.0;
+            + (w * cm.trace() - cm.transpose() * w) * 2.0
+            - k.s.cross(&g_b);
         (force, moment)
     }
 
@@ -424,7 +442,8 @@ impl FloatingBody {
         let (w, wd) = (f.w, f.wd);
         let ne = qe.len();
         // Elastic equation.
-        let rdd_b = f.a.transpose() * f.rdd;
+        // Frame-origin acceleration less gravity, in frame axes: S_bar^T A^T (r'' - g).
+        let rdd_b = f.a.transpose() * (f.rdd - self.gravity);
         let mut rq = &self.m_ee * &qdd + &self.k_ee * &qe + k.m_wq.transpose() * wd;
         if rdd_b != Vector3::zeros() {
             rq += self.s_bar.transpose() * DVector::from_column_slice(rdd_b.as_slice());
@@ -601,7 +620,10 @@ impl DynamicProblem for FloatingBody {
             }
         }
         let qe = DVector::from_column_slice(&q[oq..]);
-        let pot = 0.5 * qe.dot(&(&self.k_ee * &qe));
+        let kin_s = self.kinematics(&qe).s;
+        let r = Vector3::new(q[0], q[1], q[2]);
+        let a = self.frame_rotation(t, q);
+        let pot = 0.5 * qe.dot(&(&self.k_ee * &qe)) - self.gravity.dot(&(r * self.mass + a * kin_s));
         Some(Energy { kinetic: kin, potential: pot })
     }
     fn momentum(&self, t: f64, q: &[f64], v: &[f64]) -> Option<Vec<f64>> {

@@ -269,3 +269,26 @@ fn free_rotor_under_gravity() {
     println!("gravity, 20 revolutions (fall {:.2} m): max rel energy error {de:.2e}, max |p - p0 - m g t| / (m g t_end) {dp:.2e}; {}", 0.5 * 9.81 * t_end * t_end, res.stats);
     assert!(de < 1e-4 && dp < 1e-4, "energy {de:.2e} momentum {dp:.2e}");
 }
+
+/// Bad input is reported with the body and the entity, not a panic.
+#[test]
+fn floating_body_bad_input() {
+    let se = rotor(2);
+    let e = FloatingBody::new(&se, "nope", FrameMotion::Free).err().expect("unknown interface");
+    assert!(e.to_string().contains("'nope'") && e.to_string().contains("rotor"), "{e}");
+    let motion = FrameMotion::Prescribed { axis: [0.0, 0.0, 2.0], angle: Box::new(|_| (0.0, 0.0, 0.0)) };
+    let e = FloatingBody::new(&se, "hub", motion).err().expect("non-unit axis");
+    assert!(e.to_string().contains("unit vector"), "{e}");
+    let e = FloatingBody::new(&se, "hub", FrameMotion::Free).unwrap().with_gravity([0.0, f64::NAN, 0.0]).err().expect("NaN gravity");
+    assert!(e.to_string().contains("gravity"), "{e}");
+    // Invariants without the geometric stiffness: stress stiffening is refused.
+    let mut se2 = se.clone();
+    if let Some(r) = se2.rotating.as_mut() {
+        r.kg.clear();
+    }
+    let e = FloatingBody::new(&se2, "hub", FrameMotion::Free).unwrap().with_stress_stiffening(true).err().expect("no kg");
+    assert!(e.to_string().contains("stress stiffening"), "{e}");
+    se2.rotating = None;
+    let e = FloatingBody::new(&se2, "hub", FrameMotion::Free).err().expect("no invariants");
+    assert!(e.to_string().contains("rotating invariants"), "{e}");
+}

@@ -109,6 +109,14 @@ fn free_body_mass_matrix_and_tangent_are_consistent() {
             worst[2] = worst[2].max((m[(i, j)] - m[(j, i)]).abs() / scale_m);
         }
     }
+    // The one-pass iteration matrix against m M + c C + k K T(delta) from the tangent.
+    let coefs = rotorcms::dynamics::IterCoefs { m: 2.5e5, c: 1.3e3, k: 1.0 };
+    let mut s = Mat::zeros(n, n);
+    assert!(b.iteration_matrix(0.0, &q, &v, &a, &delta, coefs, &mut s));
+    let s_ref = &m * faer::Scale(coefs.m) + &c * faer::Scale(coefs.c) + &k;
+    let es = (&s - &s_ref).norm_max() / s_ref.norm_max();
+    println!("iteration matrix (one pass) vs m M + c C + k K T(delta): {es:.2e}");
+    assert!(es < 1e-8, "iteration matrix {es:.2e}");
     println!("free floating body ({n} DOF): tangent K T(delta) vs FD {:.2e}, mass matrix vs residual {:.2e}, mass asymmetry {:.2e}", worst[0], worst[1], worst[2]);
     assert!(worst[0] < 1e-6, "K T(delta) vs finite differences {:.2e}", worst[0]);
     assert!(worst[1] < 1e-8 && worst[2] < 1e-12, "mass matrix {:.2e} {:.2e}", worst[1], worst[2]);

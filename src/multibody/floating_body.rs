@@ -27,13 +27,14 @@
 //!
 //! The tangent `K_t`, `C_t` is by central finite differences of the residual (the residual is
 //! at most quadratic in the velocities and nearly linear in q, so the differences are accurate
-//! to round-off); `M_t` is the analytic mass matrix.
+//! to round-off); `M_t` is the analytic mass matrix. The integrator's iteration matrix is
+//! formed directly by differences along the Newton update (`iteration_matrix`).
 
 use faer::MatMut;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use crate::dynamics::so3::{self, hat};
-use crate::dynamics::{DynamicProblem, Energy};
+use crate::dynamics::{DynamicProblem, Energy, IterCoefs};
 use crate::error::InputError;
 use crate::reduction::craig_bampton::Superelement;
 
@@ -571,6 +572,49 @@ impl DynamicProblem for FloatingBody {
                 c[(i, j)] = (rp[i] - rm[i]) / (2.0 * epsv);
             }
         }
+    }
+    /// The iteration matrix `S = m M_t + c C_t + k K_t T(delta)` in one pass: column j is the
+    /// central difference of the residual along the Newton update of unknown j (configuration
+    /// `compose(q_n, delta + k eps e_j)`, velocity `+ c eps`, acceleration `+ m eps`), half the
+    /// residual evaluations of `tangent` and with `T(delta)` exact.
+    fn iteration_matrix(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        v: &[f64],
+        a: &[f64],
+        delta: &[f64],
+        coefs: IterCoefs,
+        s: &mut faer::Mat<f64>,
+    ) -> bool {
+        let n = self.ndof();
+        let nq = self.nq();
+        // q = compose(q_n, delta) with q_n = compose(q, -delta) (exact inverse of the update).
+        let minus: Vec<f64> = delta.iter().map(|d| -d).collect();
+        let mut qn = vec![0.0; nq];
+        self.compose(q, &minus, &mut qn);
+        let (mut qp, mut qm) = (vec![0.0; nq], vec![0.0; nq]);
+        let (mut rp, mut rm) = (vec![0.0; n], vec![0.0; n]);
+        let (mut vp, mut ap) = (v.to_vec(), a.to_vec());
+        let mut d = delta.to_vec();
+        for j in 0..n {
+            let x = if j >= self.off_v() { q[self.off_q() + j - self.off_v()].abs() } else { 0.0 };
+            let eps = 1e-6 * (1.0 + x);
+            for (sign, qx, rx) in [(1.0, &mut qp, &mut rp), (-1.0, &mut qm, &mut rm)] {
+                d[j] = delta[j] + sign * coefs.k * eps;
+                self.compose(&qn, &d, qx);
+                vp[j] = v[j] + sign * coefs.c * eps;
+                ap[j] = a[j] + sign * coefs.m * eps;
+                self.residual_impl(t, qx, &vp, &ap, rx);
+            }
+            d[j] = delta[j];
+            vp[j] = v[j];
+            ap[j] = a[j];
+            for i in 0..n {
+                s[(i, j)] = (rp[i] - rm[i]) / (2.0 * eps);
+            }
+        }
+        true
     }
     fn apply_tangent_operator(&self, delta: &[f64], mut k: MatMut<'_, f64>) {
         if !self.is_free() {

@@ -24,5 +24,5 @@ pub use integrator::{
 };
 pub use linear::LinearSystem;
 pub use params::GenAlpha;
-pub use problem::{DynamicProblem, Energy, IterCoefs};
+pub use problem::{DynamicProblem, Energy, IterCoefs, worst_index};
 pub use rigid::{AngularVelocity, RigidBody, Support};

@@ -118,16 +118,25 @@ pub trait DynamicProblem {
     }
 }
 
-/// Names the DOF with the first non-finite or the largest residual entry.
-pub fn default_diagnose(r: &[f64]) -> String {
+/// Index of the first non-finite entry, else of the largest one (0 for an empty slice).
+pub fn worst_index(r: &[f64]) -> usize {
     if let Some(i) = r.iter().position(|x| !x.is_finite()) {
-        return format!("DOF {i}: residual {}", r[i]);
+        return i;
     }
     let mut worst = 0;
     for (i, x) in r.iter().enumerate() {
         if x.abs() > r[worst].abs() {
             worst = i;
         }
+    }
+    worst
+}
+
+/// Names the DOF with the first non-finite or the largest residual entry.
+pub fn default_diagnose(r: &[f64]) -> String {
+    let worst = worst_index(r);
+    if r.get(worst).is_some_and(|x| !x.is_finite()) {
+        return format!("DOF {worst}: residual {}", r[worst]);
     }
     match r.get(worst) {
         Some(x) => format!("DOF {worst}: residual {x:.3e}"),

@@ -285,16 +285,7 @@ impl DynamicProblem for RigidBody {
     fn diagnose(&self, r: &[f64]) -> String {
         let o = self.off();
         let names = ["force x", "force y", "force z", "moment x", "moment y", "moment z"];
-        let mut worst = 0;
-        for (i, x) in r.iter().enumerate() {
-            if !x.is_finite() {
-                worst = i;
-                break;
-            }
-            if x.abs() > r[worst].abs() {
-                worst = i;
-            }
-        }
+        let worst = crate::dynamics::worst_index(r);
         let label = names.get(worst + 3 - o).copied().unwrap_or("?");
         format!("rigid body '{}' {label} (DOF {worst}): residual {:.3e}", self.name, r.get(worst).copied().unwrap_or(0.0))
     }

@@ -630,16 +630,7 @@ impl DynamicProblem for FloatingBody {
         }
     }
     fn diagnose(&self, r: &[f64]) -> String {
-        let mut worst = 0;
-        for (i, x) in r.iter().enumerate() {
-            if !x.is_finite() {
-                worst = i;
-                break;
-            }
-            if x.abs() > r[worst].abs() {
-                worst = i;
-            }
-        }
+        let worst = crate::dynamics::worst_index(r);
         let ov = self.off_v();
         let what = match worst {
             i if i < ov && i < 3 => format!("frame force {}", ["x", "y", "z"][i]),

@@ -197,9 +197,15 @@ fn legend_corner(data: &CampbellData, l: &Layout) -> SeriesLabelPosition {
     for br in &data.branches {
         pts.extend(data.speeds_rpm.iter().copied().zip(br.frequencies_hz.iter().copied()).filter(|p| p.1.is_finite()));
     }
-    pts.extend(data.critical.iter().map(|c| (c.rpm, c.frequency_hz)));
+    // Labels weigh more than markers: a legend over a critical-speed or order label hides it.
+    const LABEL_WEIGHT: usize = 40;
+    for c in &data.critical {
+        pts.extend(std::iter::repeat_n((c.rpm, c.frequency_hz), LABEL_WEIGHT));
+    }
     for o in &data.orders {
         if let Some([p, q]) = clip_segment((l.x0, o.hz_per_rpm * l.x0), (l.x1, o.hz_per_rpm * l.x1), l.y1) {
+            let end = if q.0 >= p.0 { q } else { p };
+            pts.extend(std::iter::repeat_n(end, LABEL_WEIGHT));
             pts.extend((0..=40).map(|i| {
                 let t = i as f64 / 40.0;
                 (p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1))
@@ -331,9 +337,14 @@ fn draw(root: &DrawingArea<BitMapBackend, Shift>, data: &CampbellData, l: &Layou
         .label("axial/torsional")
         .legend(move |(x, y)| Circle::new((x + 10, y), 5, legend_col.filled()));
 
-    // Critical speeds: large open circles with "order: rpm" labels.
+    // Critical speeds: large open circles with "order: rpm" labels; a label that would cover
+    // one already placed is moved up (then down) by whole label heights.
     let mut any_crit = false;
-    for c in &data.critical {
+    let mut placed: Vec<[(i32, i32); 2]> = Vec::new();
+    let overlaps = |a: &[(i32, i32); 2], b: &[(i32, i32); 2]| a[0].0 < b[1].0 && b[0].0 < a[1].0 && a[0].1 < b[1].1 && b[0].1 < a[1].1;
+    let mut crits: Vec<&CriticalMark> = data.critical.iter().collect();
+    crits.sort_by(|a, b| a.rpm.total_cmp(&b.rpm));
+    for c in crits {
         if !(c.rpm.is_finite() && c.frequency_hz.is_finite()) {
             continue;
         }
@@ -342,19 +353,28 @@ fn draw(root: &DrawingArea<BitMapBackend, Shift>, data: &CampbellData, l: &Layou
         }
         any_crit = true;
         let right_side = c.rpm > l.x0 + 0.7 * (l.x1 - l.x0);
-        let (off, pos) = if right_side {
-            ((-16, -12), Pos::new(HPos::Right, VPos::Bottom))
-        } else {
-            ((16, -12), Pos::new(HPos::Left, VPos::Bottom))
-        };
         let text = format!("{}: {:.0} rpm", c.order, c.rpm);
+        let pos = if right_side { Pos::new(HPos::Right, VPos::Bottom) } else { Pos::new(HPos::Left, VPos::Bottom) };
         let style = TextStyle::from((FONT, 19).into_font()).color(&CRIT).pos(pos);
-        // White box behind the label so it stays readable over lines and markers.
         let (tw, th) = main.estimate_text_size(&text, &style).unwrap_or((0, 0));
         let (tw, th) = (tw as i32 + 6, th as i32 + 4);
-        let bx = if right_side { [(off.0 - tw + 3, off.1 - th + 2), (off.0 + 3, off.1 + 2)] } else {
-            [(off.0 - 3, off.1 - th + 2), (off.0 + tw - 3, off.1 + 2)]
+        let anchor = ch.backend_coord(&(c.rpm, c.frequency_hz));
+        let box_at = |dy: i32| -> ((i32, i32), [(i32, i32); 2]) {
+            let off = if right_side { (-16, dy) } else { (16, dy) };
+            let bx = if right_side { [(off.0 - tw + 3, off.1 - th + 2), (off.0 + 3, off.1 + 2)] } else {
+                [(off.0 - 3, off.1 - th + 2), (off.0 + tw - 3, off.1 + 2)]
+            };
+            (off, bx)
         };
+        let abs = |bx: &[(i32, i32); 2]| [(anchor.0 + bx[0].0, anchor.1 + bx[0].1), (anchor.0 + bx[1].0, anchor.1 + bx[1].1)];
+        let candidates = [-12, -12 - th, -12 - 2 * th, 12 + th, 12 + 2 * th, -12 - 3 * th];
+        let (off, bx) = candidates
+            .iter()
+            .map(|&dy| box_at(dy))
+            .find(|(_, bx)| !placed.iter().any(|p| overlaps(p, &abs(bx))))
+            .unwrap_or_else(|| box_at(-12));
+        placed.push(abs(&bx));
+        // White box behind the label so it stays readable over lines and markers.
         ch.draw_series(std::iter::once(
             EmptyElement::at((c.rpm, c.frequency_hz))
                 + Circle::new((0, 0), 15, CRIT.stroke_width(3))

@@ -222,6 +222,20 @@ pub enum Command {
         /// Output directory.
         #[arg(long, default_value = "runup")]
         out: PathBuf,
+        /// Nonlinear run-up: connectors marked `nonlinear = true` on their laws, the spin as a
+        /// free DOF driven through the `drive` connector (speed drop), reduced basis of modes
+        /// at rest plus static connector modes.
+        #[arg(long)]
+        nonlinear: bool,
+        /// With --nonlinear: further connectors to evaluate nonlinearly (comma separated).
+        #[arg(long, value_delimiter = ',')]
+        nonlinear_connectors: Vec<String>,
+        /// With --nonlinear: the spin follows the commanded profile even with a drive.
+        #[arg(long)]
+        prescribed_speed: bool,
+        /// Constant-speed hold after the ramp (s).
+        #[arg(long, default_value_t = 0.0)]
+        hold: f64,
         #[command(flatten)]
         sys: SystemArgs,
     },
@@ -371,9 +385,18 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         Command::Frf { system, input, output, kind, fmax, points, rpm, compare_without, sys, json, png } => {
             crate::system::commands::frf_command(&system, &sys.options(), &input, &output, &kind, fmax, points, rpm, &compare_without, json.as_deref(), png.as_deref())
         }
-        Command::Runup { system, from, to, duration, dt, out, sys } => {
-            let solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
-            let opts = crate::system::runup::RunupOptions { from_rpm: from, to_rpm: to, duration_s: duration, dt, ..Default::default() };
+        Command::Runup { system, from, to, duration, dt, out, nonlinear, nonlinear_connectors, prescribed_speed, hold, sys } => {
+            let mut solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
+            let opts = crate::system::runup::RunupOptions { from_rpm: from, to_rpm: to, duration_s: duration, hold_s: hold, dt, ..Default::default() };
+            if nonlinear {
+                let nopts = crate::system::nonlinear::NonlinearOptions { runup: opts, nonlinear_connectors, prescribed_speed, ..Default::default() };
+                let (s, r) = crate::system::nonlinear::run_nonlinear_runup(&mut solved, &nopts, &out)?;
+                println!("{}", crate::system::nonlinear::format_summary(&s, &r));
+                return Ok(());
+            }
+            if !nonlinear_connectors.is_empty() || prescribed_speed {
+                return Err(crate::error::InputError::Entity("--nonlinear-connectors and --prescribed-speed need --nonlinear".into()).into());
+            }
             let s = crate::system::runup::run_runup(&solved, &opts, &out)?;
             println!("{}", crate::system::runup::format_summary(&s));
             Ok(())

@@ -5,6 +5,7 @@
 pub mod commands;
 pub mod linear;
 pub mod model;
+pub mod nonlinear;
 pub mod pictures;
 pub mod runup;
 pub mod spec;

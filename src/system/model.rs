@@ -130,6 +130,42 @@ impl LinearElement {
     }
 }
 
+/// The law of a connector as evaluated in time integration.
+#[derive(Debug, Clone)]
+pub enum PlacedLaw {
+    /// One of the connector laws of [`crate::connectors`].
+    Spec(ConnectorSpec),
+    /// A diagonal spring-damper in the connector frame (`linear`, `tie`).
+    Diagonal {
+        /// Stiffness x, y, z, rx, ry, rz.
+        k: [f64; 6],
+        /// Damping, same order.
+        c: [f64; 6],
+    },
+}
+
+/// A connector with its attachment kinematics, for evaluation on the system's motion:
+/// relative state d = Rc^T [u_b(at) - u_a(at); theta_b - theta_a].
+#[derive(Debug, Clone)]
+pub struct ConnectorPlacement {
+    /// Connector name.
+    pub name: String,
+    /// Law name as in the file.
+    pub law_name: String,
+    /// The law.
+    pub law: PlacedLaw,
+    /// Body A.
+    pub a: Attachment,
+    /// Body B.
+    pub b: Attachment,
+    /// Location (system coordinates).
+    pub at: Vector3<f64>,
+    /// Connector frame (columns x, y, z in system coordinates).
+    pub rc: Matrix3<f64>,
+    /// Marked `nonlinear = true` in the file.
+    pub nonlinear: bool,
+}
+
 /// A sensor as a row over system DOFs.
 #[derive(Debug, Clone)]
 pub struct Sensor {
@@ -186,6 +222,9 @@ pub struct SystemModel {
     pub rigid: Vec<RigidBody>,
     /// Connectors.
     pub connectors: Vec<LinearElement>,
+    /// Laws and attachment kinematics of the connectors that have them (all but
+    /// `surface_tie` and `belt`), for the nonlinear time integration.
+    pub placements: Vec<ConnectorPlacement>,
     /// Sensors.
     pub sensors: Vec<Sensor>,
     /// Point masses.
@@ -477,6 +516,7 @@ impl SystemModel {
             parts,
             rigid,
             connectors: Vec::new(),
+            placements: Vec::new(),
             sensors: Vec::new(),
             point_masses: Vec::new(),
             reference,
@@ -484,12 +524,14 @@ impl SystemModel {
             ndof,
             variant: variant.clone(),
         };
+        let mut placed = Vec::new();
         for t in &spec.connectors {
-            if let Some(mut c) = model.build_connector(t, &names)? {
+            if let Some(mut c) = model.build_connector(t, &names, &mut placed)? {
                 c.variants = t.get("variants").and_then(|v| v.as_array()).map(|a| a.iter().filter_map(|x| x.as_str().map(str::to_string)).collect()).unwrap_or_default();
                 model.connectors.push(c);
             }
         }
+        model.placements = placed;
         {
             let mut seen = std::collections::HashSet::new();
             for t in &spec.connectors {
@@ -616,8 +658,8 @@ impl SystemModel {
         }
     }
 
-    fn build_connector(&self, t: &toml::Table, names: &HashMap<String, BodyRef>) -> anyhow::Result<Option<LinearElement>> {
-        const COMMON: [&str; 14] = ["name", "a", "b", "at", "axis", "x_axis", "variants", "linearize", "amplitude", "working_du", "working_dtheta", "static_load", "b_more", "law"];
+    fn build_connector(&self, t: &toml::Table, names: &HashMap<String, BodyRef>, placed: &mut Vec<ConnectorPlacement>) -> anyhow::Result<Option<LinearElement>> {
+        const COMMON: [&str; 15] = ["name", "a", "b", "at", "axis", "x_axis", "variants", "linearize", "amplitude", "working_du", "working_dtheta", "static_load", "b_more", "law", "nonlinear"];
         let name = t.get("name").and_then(|v| v.as_str()).unwrap_or("?").to_string();
         let who = format!("connector '{name}'");
         let mut common_t = toml::Table::new();
@@ -669,6 +711,7 @@ impl SystemModel {
             None => None,
         };
         let rc = frame_from_axis(axis, xh);
+        let place = |l: PlacedLaw| ConnectorPlacement { name: name.clone(), law_name: law.clone(), law: l, a, b, at, rc, nonlinear: common.nonlinear };
         let (k6, c6) = match law.as_str() {
             "linear" | "tie" => {
                 let sl: SystemLaw = law_t.clone().try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
@@ -684,6 +727,7 @@ impl SystemModel {
                                 return Err(self.file_err(format!("{who}: damping[{i}] = {v} must be >= 0")));
                             }
                         }
+                        placed.push(place(PlacedLaw::Diagonal { k: stiffness, c: damping }));
                         (Matrix6::from_diagonal(&nalgebra::Vector6::from(stiffness)), Matrix6::from_diagonal(&nalgebra::Vector6::from(damping)))
                     }
                     SystemLaw::Tie { stiffness, rotational_stiffness } => {
@@ -694,6 +738,7 @@ impl SystemModel {
                         if !(kr.is_finite() && kr > 0.0) {
                             return Err(self.file_err(format!("{who}: rotational_stiffness {kr} must be > 0 N m/rad")));
                         }
+                        placed.push(place(PlacedLaw::Diagonal { k: [stiffness, stiffness, stiffness, kr, kr, kr], c: [0.0; 6] }));
                         (Matrix6::from_diagonal(&nalgebra::Vector6::new(stiffness, stiffness, stiffness, kr, kr, kr)), Matrix6::zeros())
                     }
                     SystemLaw::SurfaceTie { .. } => unreachable!("handled above"),
@@ -709,6 +754,9 @@ impl SystemModel {
                     }
                 })?;
                 let conn = cs.build(&name).map_err(|e| self.file_err(e))?;
+                if !matches!(cs, ConnectorSpec::Belt(_)) {
+                    placed.push(place(PlacedLaw::Spec(cs.clone())));
+                }
                 let mode = match common.linearize.as_deref() {
                     None | Some("tangent") => Linearization::Tangent,
                     Some("secant") => Linearization::Secant {

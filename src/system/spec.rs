@@ -59,6 +59,32 @@ pub struct SystemFile {
     /// Extra excitation orders.
     #[serde(default, rename = "order")]
     pub orders: Vec<OrderSpec>,
+    /// Settings of the nonlinear time integration (`runup --nonlinear`).
+    #[serde(default)]
+    pub nonlinear: NonlinearSpec,
+}
+
+/// Settings of the nonlinear run-up ([`crate::system::nonlinear`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NonlinearSpec {
+    /// Drag torque on the reference rotor, T = b Omega + c tanh(Omega / omega_reg):
+    /// [b (N m s/rad), c (N m)] (dissertation eqs. 5.6-5.8, fitted from a run-down).
+    #[serde(default)]
+    pub drag: [f64; 2],
+    /// Regularization speed of the Coulomb part of the drag (rad/s).
+    #[serde(default = "one")]
+    pub drag_omega_reg: f64,
+    /// Modes at rest kept in the reduced basis: those up to this frequency (Hz); default
+    /// 2.5 x `analysis.f_max_hz`.
+    #[serde(default)]
+    pub f_cut_hz: Option<f64>,
+}
+
+impl Default for NonlinearSpec {
+    fn default() -> Self {
+        NonlinearSpec { drag: [0.0, 0.0], drag_omega_reg: 1.0, f_cut_hz: None }
+    }
 }
 
 /// Operating range.
@@ -280,6 +306,10 @@ pub struct ConnectorCommon {
     /// For `surface_tie`: further node interfaces of b's part joined with `b`.
     #[serde(default)]
     pub b_more: Vec<String>,
+    /// Evaluate the law nonlinearly (on its attachment kinematics, with its tangent) in
+    /// `runup --nonlinear`; linear analyses always use the linearization.
+    #[serde(default)]
+    pub nonlinear: bool,
 }
 
 /// Laws defined at system level (linear ones); the nonlinear laws come from

@@ -1,0 +1,964 @@
+//! Nonlinear run-up of the system model: the linear part (parts, linear connectors) projected
+//! on a reduced basis, the connectors marked `nonlinear = true` evaluated on their attachment
+//! kinematics with their own laws and tangents, and the spin of the kinematic tree as one
+//! angle theta of the reference rotor, free when the model has a `drive` connector (the motor
+//! follows the commanded angle through its torsional spring, so resonances can pull the speed
+//! down: the Sommerfeld effect), prescribed by the speed profile otherwise.
+//!
+//! Reduced basis: the system modes at rest up to `nonlinear.f_cut_hz` plus, per nonlinear
+//! connector, the six static responses to unit relative loads across it (residual flexibility),
+//! made M-orthogonal to the rigid spin field psi of the tree and M-orthonormalized, then
+//! diagonalized on the linearized stiffness. With B^T M B = I and q = [z, theta]:
+//!
+//! ```text
+//! z'' + C0 z' + K0 z + theta' G z' + theta'^2 Kw z + sum_c L_c^T f_c(L_c z, L_c z')
+//!     + theta'' m(theta) + theta'^2 m'(theta) - b_m T_drive = 0
+//! J theta'' + m(theta).z'' + T_drag(theta') - r_m T_drive = 0
+//! ```
+//!
+//! with m(theta) = sum_l r_l [(cos phi_l - 1) w_l - sin phi_l u_l] (phi_l = r_l theta) the
+//! inertial coupling of every rotating load l (imbalance, tumble; u_l, w_l its modal loads as in
+//! [`super::runup::RotatingLoad`]) and J = psi^T M psi. See docs/SYSTEM_MODEL.md.
+
+use super::commands::Solved;
+use super::model::{Attachment, PlacedLaw, SystemModel};
+use super::runup::{Profile, RotatingLoad, RunupOptions, RunupResult, RunupSummary};
+use crate::connectors::{Connector, ConnectorSpec, RelativeState};
+use crate::dynamics::{DynamicProblem, Integrator, Options, Status};
+use crate::error::InputError;
+use crate::reduction::coupling::CouplingKind;
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Mat, MatMut};
+use nalgebra::{Matrix3, Matrix6, Vector3};
+use serde::Serialize;
+use std::f64::consts::TAU;
+use std::path::Path;
+
+/// Settings of a nonlinear run.
+#[derive(Debug, Clone)]
+pub struct NonlinearOptions {
+    /// Speed profile, step, rho_inf, loads and plots as for the linear run-up.
+    pub runup: RunupOptions,
+    /// Connectors evaluated nonlinearly besides those marked `nonlinear = true`.
+    pub nonlinear_connectors: Vec<String>,
+    /// Force the spin to follow the profile even when the model has a drive.
+    pub prescribed_speed: bool,
+    /// Start with the speed at the profile's start and the response at rest (default), or
+    /// additionally with the modal velocity of an impulse (N s) at a sensor point along
+    /// its direction (free decay).
+    pub impulse: Option<(String, f64)>,
+    /// Override of `nonlinear.f_cut_hz`.
+    pub f_cut_hz: Option<f64>,
+}
+
+impl Default for NonlinearOptions {
+    fn default() -> Self {
+        NonlinearOptions { runup: RunupOptions::default(), nonlinear_connectors: Vec::new(), prescribed_speed: false, impulse: None, f_cut_hz: None }
+    }
+}
+
+/// A connector evaluated on the motion: its law and relative kinematics on the basis.
+struct NlConnector {
+    name: String,
+    law: Box<dyn Connector>,
+    /// Relative state d = L z (6 x m).
+    l: Mat<f64>,
+    /// Load of the last evaluation (for diagnosis), generalized on the basis.
+    last_load: Vec<f64>,
+    last_state: crate::connectors::ConnectorStateFlags,
+}
+
+/// The drive: motor through a torsional spring-damper to the commanded angle.
+struct DriveTerm {
+    name: String,
+    k: f64,
+    c: f64,
+    /// Motor spin per reference spin.
+    ratio: f64,
+    /// Motor spin rotation (elastic) on the basis.
+    row: Vec<f64>,
+}
+
+/// The reduced nonlinear system; implements [`DynamicProblem`] on q = [z, theta] (theta only
+/// with a free spin).
+pub struct NonlinearProblem {
+    m: usize,
+    free: bool,
+    k0: Mat<f64>,
+    c0: Mat<f64>,
+    g: Mat<f64>,
+    kw: Mat<f64>,
+    conns: Vec<NlConnector>,
+    drive: Option<DriveTerm>,
+    loads: Vec<RotatingLoad>,
+    load_info: Vec<super::runup::LoadInfo>,
+    /// Spin inertia of the tree on the reference angle (kg m^2).
+    pub j_spin: f64,
+    drag: [f64; 3],
+    profile: Profile,
+    /// Angle lag of the start: theta(0) = -lag0 so the drive balances drag and acceleration.
+    lag0: f64,
+    /// Reduced basis (n x m), M-orthonormal, M-orthogonal to the rigid spin.
+    pub basis: Mat<f64>,
+    /// Frequencies of the basis vectors on the linearized system (Hz).
+    pub basis_hz: Vec<f64>,
+    /// Modes at rest and static modes in the basis (before orthonormalization).
+    pub counts: [usize; 2],
+    /// psi^T K psi / psi^T M psi of the rigid spin field (1/s^2): zero for a consistent tree.
+    pub spin_stiffness_check: f64,
+    scratch: Vec<f64>,
+}
+
+fn dense_of(a: &SparseColMat<usize, f64>, t: &Mat<f64>) -> Mat<f64> {
+    a * t
+}
+
+fn sparse_add(a: &SparseColMat<usize, f64>, b: &SparseColMat<usize, f64>, sb: f64) -> anyhow::Result<SparseColMat<usize, f64>> {
+    let n = a.nrows();
+    let mut t = Vec::new();
+    for (x, s) in [(a, 1.0), (b, sb)] {
+        for j in 0..n {
+            for (i, v) in x.row_idx_of_col(j).zip(x.val_of_col(j)) {
+                t.push(Triplet::new(i, j, s * v));
+            }
+        }
+    }
+    SparseColMat::try_new_from_triplets(n, n, &t).map_err(|e| anyhow::anyhow!("nonlinear basis: {e:?}"))
+}
+
+/// Relative kinematics L (6 x n entries as (dof, column)) of a placement: d = Rc^T [u_b(at) -
+/// u_a(at); theta_b - theta_a], u(at) = u - (at - node) x theta.
+fn relative_rows(a: &Attachment, b: &Attachment, at: Vector3<f64>, rc: &Matrix3<f64>) -> Vec<(usize, [f64; 6])> {
+    let mut out = Vec::new();
+    for (att, sign) in [(a, -1.0), (b, 1.0)] {
+        let Some(d) = att.dofs else { continue };
+        let r = at - att.node;
+        let mut e = Matrix6::<f64>::identity();
+        let sk = -super::model::skew(&r);
+        for i in 0..3 {
+            for j in 0..3 {
+                e[(i, 3 + j)] = sk[(i, j)];
+            }
+        }
+        let mut rt = Matrix6::<f64>::zeros();
+        for i in 0..3 {
+            for j in 0..3 {
+                rt[(i, j)] = rc[(j, i)];
+                rt[(3 + i, 3 + j)] = rc[(j, i)];
+            }
+        }
+        let l = rt * e * sign;
+        for j in 0..6 {
+            out.push((d[j], [l[(0, j)], l[(1, j)], l[(2, j)], l[(3, j)], l[(4, j)], l[(5, j)]]));
+        }
+    }
+    out
+}
+
+/// The rigid spin field psi of the kinematic tree per unit reference angle: every frame g
+/// turns by its relative speed ratio about its own axis through its origin, a body inherits
+/// the motions of all its ancestors. Modal coordinates of parts are zero.
+pub fn spin_field(model: &SystemModel) -> Vec<f64> {
+    let rr = model.reference_ratio();
+    let rr = if rr != 0.0 { rr } else { 1.0 };
+    let chain = |f: Option<usize>| -> Vec<(Vector3<f64>, Vector3<f64>)> {
+        let mut out = Vec::new();
+        let mut g = f;
+        while let Some(i) = g {
+            let fr = &model.frames[i];
+            if let Some(e) = fr.spin_axis {
+                out.push((e * fr.speed_ratio / rr, fr.origin));
+            }
+            g = fr.parent;
+        }
+        out
+    };
+    let field = |ch: &[(Vector3<f64>, Vector3<f64>)], x: Vector3<f64>| -> (Vector3<f64>, Vector3<f64>) {
+        let mut u = Vector3::zeros();
+        let mut th = Vector3::zeros();
+        for (w, o) in ch {
+            u += w.cross(&(x - o));
+            th += w;
+        }
+        (u, th)
+    };
+    let mut q = vec![0.0; model.ndof];
+    for p in &model.parts {
+        let ch = chain(p.frame);
+        if ch.is_empty() {
+            continue;
+        }
+        for i in &p.se.interfaces {
+            if i.kind == CouplingKind::Nodes {
+                for (k, &n) in i.nodes.iter().enumerate() {
+                    let (u, _) = field(&ch, p.to_system(p.mesh.coords[n]));
+                    for d in 0..3 {
+                        q[p.offset + i.dofs[3 * k + d]] = u[d];
+                    }
+                }
+            } else {
+                let (u, th) = field(&ch, p.to_system(i.reference_point));
+                for d in 0..3 {
+                    q[p.offset + i.dofs[d]] = u[d];
+                    q[p.offset + i.dofs[3 + d]] = th[d];
+                }
+            }
+        }
+    }
+    for r in &model.rigid {
+        let ch = chain(r.frame);
+        let (u, th) = field(&ch, r.centre);
+        for d in 0..3 {
+            q[r.offset + d] = u[d];
+            q[r.offset + 3 + d] = th[d];
+        }
+    }
+    q
+}
+
+fn mdot(a: &Mat<f64>, x: &[f64], out: &mut [f64]) {
+    // out += A x
+    for j in 0..a.ncols() {
+        let xj = x[j];
+        if xj == 0.0 {
+            continue;
+        }
+        for i in 0..a.nrows() {
+            out[i] += a[(i, j)] * xj;
+        }
+    }
+}
+
+impl NonlinearProblem {
+    /// Build from a solved (linearized) system. `solved` is borrowed mutably only to compute
+    /// the rotating loads on the new basis; it is unchanged on return.
+    pub fn build(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<NonlinearProblem> {
+        let file = solved.model.file.clone();
+        let ferr = |m: String| -> anyhow::Error { InputError::in_file(&file, m).into() };
+        let model = &solved.model;
+        let n = model.ndof;
+        for c in &opts.nonlinear_connectors {
+            if !model.placements.iter().any(|p| &p.name == c) {
+                let known: Vec<&str> = model.placements.iter().map(|p| p.name.as_str()).collect();
+                return Err(ferr(format!("--nonlinear-connectors: '{c}' is not a connector with a law of its own (those are {known:?})")));
+            }
+        }
+        let active = |name: &str| model.connectors.iter().any(|c| c.name == name && c.in_variant(&model.variant) && !solved.sys.disabled.contains(&c.name));
+        // The drive (at most one) and the nonlinear connectors.
+        let mut drive_p = None;
+        let mut nl = Vec::new();
+        for p in &model.placements {
+            if !active(&p.name) {
+                continue;
+            }
+            if let PlacedLaw::Spec(ConnectorSpec::Drive(d)) = &p.law {
+                if drive_p.is_some() {
+                    return Err(ferr(format!("connector '{}': a second drive; the nonlinear run-up has one spin DOF", p.name)));
+                }
+                drive_p = Some((p, d.clone()));
+                continue;
+            }
+            if p.nonlinear || opts.nonlinear_connectors.contains(&p.name) {
+                if let PlacedLaw::Spec(ConnectorSpec::Contact(_)) = &p.law {
+                    return Err(ferr(format!("connector '{}': law 'contact' on single nodes is not evaluated by the nonlinear run-up yet", p.name)));
+                }
+                nl.push(p);
+            }
+        }
+        let free = drive_p.is_some() && !opts.prescribed_speed;
+        // Modes at rest up to the cutoff.
+        let fmax = model.spec.analysis.f_max_hz;
+        let f_cut = opts.f_cut_hz.or(model.spec.nonlinear.f_cut_hz).unwrap_or(2.5 * fmax);
+        if !(f_cut.is_finite() && f_cut > 0.0) {
+            return Err(ferr(format!("nonlinear.f_cut_hz = {f_cut} must be > 0 Hz")));
+        }
+        let phi = &solved.basis.phi;
+        let keep: Vec<usize> = (0..phi.ncols()).filter(|&j| solved.basis.frequencies_hz.get(j).is_some_and(|f| *f <= f_cut)).collect();
+        // Static modes: (K + sigma M)^-1 L^T e_i per nonlinear connector (the shift keeps a
+        // free spin or a floating body solvable; it is far below every elastic mode).
+        let lrows: Vec<Vec<(usize, [f64; 6])>> = nl.iter().map(|p| relative_rows(&p.a, &p.b, p.at, &p.rc)).collect();
+        let ns = 6 * nl.len();
+        let mut cols = Mat::<f64>::zeros(n, keep.len() + ns);
+        for (c, &j) in keep.iter().enumerate() {
+            for i in 0..n {
+                cols[(i, c)] = phi[(i, j)];
+            }
+        }
+        if ns > 0 {
+            let sigma = (TAU * 1.0f64).powi(2);
+            let a = sparse_add(&solved.sys.k, &solved.sys.m, sigma)?;
+            let sym = crate::eigen::factor::SymbolicFactor::analyze(a.symbolic())?;
+            let fac = crate::eigen::factor::SymFactor::auto(&sym, a.as_ref())?;
+            let mut rhs = Mat::<f64>::zeros(n, ns);
+            for (ci, rows) in lrows.iter().enumerate() {
+                for &(dof, l) in rows {
+                    for k in 0..6 {
+                        rhs[(dof, 6 * ci + k)] += l[k];
+                    }
+                }
+            }
+            fac.solve_in_place(rhs.as_mut());
+            for j in 0..ns {
+                for i in 0..n {
+                    cols[(i, keep.len() + j)] = rhs[(i, j)];
+                }
+            }
+        }
+        // M-orthogonal to the rigid spin.
+        let psi = spin_field(model);
+        let psi_m = Mat::<f64>::from_fn(n, 1, |i, _| psi[i]);
+        let mpsi = dense_of(&solved.sys.m, &psi_m);
+        let j_spin: f64 = (0..n).map(|i| psi[i] * mpsi[(i, 0)]).sum();
+        let kpsi = dense_of(&solved.sys.k, &psi_m);
+        let psi_k: f64 = (0..n).map(|i| psi[i] * kpsi[(i, 0)]).sum();
+        if j_spin > 0.0 {
+            for c in 0..cols.ncols() {
+                let s: f64 = (0..n).map(|i| mpsi[(i, 0)] * cols[(i, c)]).sum::<f64>() / j_spin;
+                for i in 0..n {
+                    cols[(i, c)] -= s * psi[i];
+                }
+            }
+        }
+        // M-orthonormalize (dropping dependent directions), then diagonalize K. Static modes
+        // are tiny (1/k): scale every column to unit M-norm first.
+        let mt = dense_of(&solved.sys.m, &cols);
+        for c in 0..cols.ncols() {
+            let s: f64 = (0..n).map(|i| cols[(i, c)] * mt[(i, c)]).sum();
+            if s > 0.0 {
+                let f = 1.0 / s.sqrt();
+                for i in 0..n {
+                    cols[(i, c)] *= f;
+                }
+            }
+        }
+        let mt = dense_of(&solved.sys.m, &cols);
+        let mr = cols.transpose() * &mt;
+        let (lam, v) = crate::eigen::dense::symmetric_eigen(mr.as_ref())?;
+        let lmax = lam.iter().cloned().fold(0.0f64, f64::max);
+        let good: Vec<usize> = (0..lam.len()).filter(|&i| lam[i] > 1e-10 * lmax).collect();
+        let t2 = Mat::<f64>::from_fn(cols.ncols(), good.len(), |i, j| v[(i, good[j])] / lam[good[j]].sqrt());
+        let b1 = &cols * &t2;
+        let kt = dense_of(&solved.sys.k, &b1);
+        let kr = b1.transpose() * &kt;
+        let (lk, w) = crate::eigen::dense::symmetric_eigen(kr.as_ref())?;
+        let basis = &b1 * &w;
+        let m = basis.ncols();
+        let basis_hz: Vec<f64> = lk.iter().map(|&l| l.max(0.0).sqrt() / TAU).collect();
+        // Linear part: everything minus the nonlinear connectors and the drive.
+        let kb = dense_of(&solved.sys.k, &basis);
+        let mut k0 = basis.transpose() * &kb;
+        let cb = dense_of(&solved.sys.c, &basis);
+        let mut c0 = basis.transpose() * &cb;
+        let removed: Vec<&str> = nl.iter().map(|p| p.name.as_str()).chain(drive_p.iter().map(|p| p.0.name.as_str())).collect();
+        for el in model.connectors.iter().filter(|c| removed.contains(&c.name.as_str())) {
+            let bs = Mat::<f64>::from_fn(el.dofs.len(), m, |i, j| basis[(el.dofs[i], j)]);
+            k0 -= bs.transpose() * (&el.k * &bs);
+            c0 -= bs.transpose() * (&el.c * &bs);
+        }
+        // Speed terms of the spinning bodies.
+        let mut g = Mat::<f64>::zeros(m, m);
+        let mut kw = Mat::<f64>::zeros(m, m);
+        for s in &solved.sys.spin {
+            let p = basis.subrows(s.offset, s.g.nrows());
+            g += (p.transpose() * (&s.g * p)) * faer::Scale(s.ratio);
+            if let Some(k) = &s.kw {
+                kw += (p.transpose() * (k * p)) * faer::Scale(s.ratio * s.ratio);
+            }
+        }
+        // Connectors.
+        let mut conns = Vec::new();
+        for (p, rows) in nl.iter().zip(&lrows) {
+            let law: Box<dyn Connector> = match &p.law {
+                PlacedLaw::Spec(cs) => cs.build(&p.name).map_err(&ferr)?,
+                PlacedLaw::Diagonal { k, c } => Box::new(crate::connectors::linear::SpringDamper::new(&p.name, *k, *c, [0.0; 6], [0.0; 3]).map_err(&ferr)?),
+            };
+            let mut l = Mat::<f64>::zeros(6, m);
+            for &(dof, lc) in rows {
+                for r in 0..6 {
+                    if lc[r] != 0.0 {
+                        for j in 0..m {
+                            l[(r, j)] += lc[r] * basis[(dof, j)];
+                        }
+                    }
+                }
+            }
+            conns.push(NlConnector { name: p.name.clone(), law, l, last_load: vec![0.0; m], last_state: Default::default() });
+        }
+        let mut spin_k_drive = 0.0;
+        let drive = match &drive_p {
+            None => None,
+            Some((p, d)) => {
+                let rows = relative_rows(&p.a, &p.b, p.at, &p.rc);
+                let mut row = vec![0.0; m];
+                for &(dof, lc) in &rows {
+                    for j in 0..m {
+                        row[j] += lc[5] * basis[(dof, j)];
+                    }
+                }
+                // Spin of the motor per reference spin: the rigid field's relative rotation
+                // about the drive axis.
+                let ratio: f64 = rows.iter().map(|&(dof, lc)| lc[5] * psi[dof]).sum();
+                if ratio.abs() < 1e-12 {
+                    return Err(ferr(format!("connector '{}': the drive's body does not spin about the drive axis", p.name)));
+                }
+                spin_k_drive = d.k_torsion * ratio * ratio;
+                Some(DriveTerm { name: p.name.clone(), k: d.k_torsion, c: d.c_torsion, ratio, row })
+            }
+        };
+        // Rotating loads on the new basis (the shared code reads the basis of `solved`).
+        let mut tmp = basis.clone();
+        std::mem::swap(&mut solved.basis.phi, &mut tmp);
+        let loads = super::runup::rotating_loads(solved, opts.runup.imbalance, opts.runup.tumble);
+        std::mem::swap(&mut solved.basis.phi, &mut tmp);
+        let (loads, load_info) = loads?;
+        let model = &solved.model;
+        let [db, dc] = model.spec.nonlinear.drag;
+        let dreg = model.spec.nonlinear.drag_omega_reg;
+        if !(db.is_finite() && dc.is_finite() && db >= 0.0 && dc >= 0.0 && dreg.is_finite() && dreg > 0.0) {
+            return Err(ferr(format!("nonlinear: drag [{db}, {dc}] must be >= 0 and drag_omega_reg {dreg} > 0")));
+        }
+        let profile = profile_of(model, &opts.runup)?;
+        let mut prob = NonlinearProblem {
+            m,
+            free,
+            k0,
+            c0,
+            g,
+            kw,
+            conns,
+            drive,
+            loads,
+            load_info,
+            j_spin,
+            drag: [db, dc, dreg],
+            profile,
+            lag0: 0.0,
+            basis,
+            basis_hz,
+            counts: [keep.len(), ns],
+            spin_stiffness_check: if j_spin > 0.0 { (psi_k - spin_k_drive) / j_spin } else { 0.0 },
+            scratch: vec![0.0; m],
+        };
+        if let (true, Some(d)) = (free, &prob.drive) {
+            let (w0, a0, _) = profile.at(0.0);
+            let t_need = prob.drag_torque(w0).0 + j_spin * a0;
+            prob.lag0 = t_need / (d.k * d.ratio * d.ratio);
+        }
+        Ok(prob)
+    }
+
+    /// Modal coordinates.
+    pub fn modes(&self) -> usize {
+        self.m
+    }
+
+    /// True when the spin angle is a degree of freedom.
+    pub fn free_spin(&self) -> bool {
+        self.free
+    }
+
+    /// Names of the connectors evaluated nonlinearly.
+    pub fn connector_names(&self) -> Vec<String> {
+        self.conns.iter().map(|c| c.name.clone()).collect()
+    }
+
+    /// Name of the drive connector, if any.
+    pub fn drive_name(&self) -> Option<&str> {
+        self.drive.as_ref().map(|d| d.name.as_str())
+    }
+
+    fn drag_torque(&self, w: f64) -> (f64, f64) {
+        let [b, c, reg] = self.drag;
+        let t = (w / reg).tanh();
+        (b * w + c * t, b + c / reg * (1.0 - t * t))
+    }
+
+    /// Spin angle, speed and acceleration: the DOF's when free, the profile's otherwise.
+    fn spin(&self, t: f64, q: &[f64], v: &[f64], a: &[f64]) -> (f64, f64, f64) {
+        if self.free {
+            (q[self.m], v[self.m], a[self.m])
+        } else {
+            let (w, wd, th) = self.profile.at(t);
+            (th, w, wd)
+        }
+    }
+
+    /// Inertial coupling of the rotating loads: m(theta), m'(theta), m''(theta).
+    fn coupling(&self, th: f64, out: [&mut [f64]; 3]) {
+        let [m0, m1, m2] = out;
+        m0.iter_mut().for_each(|x| *x = 0.0);
+        m1.iter_mut().for_each(|x| *x = 0.0);
+        m2.iter_mut().for_each(|x| *x = 0.0);
+        for l in &self.loads {
+            let r = l.ratio;
+            let (s, c) = (r * th).sin_cos();
+            for j in 0..self.m {
+                let (u, w) = (l.u[j], l.w[j]);
+                m0[j] += r * ((c - 1.0) * w - s * u);
+                m1[j] += r * r * (-s * w - c * u);
+                m2[j] += r * r * r * (-c * w + s * u);
+            }
+        }
+    }
+
+    /// Drive torque on the motor and its partial derivatives (theta, theta', z-row scale).
+    fn drive_torque(&self, t: f64, z: &[f64], zd: &[f64], th: f64, w: f64) -> Option<f64> {
+        let d = self.drive.as_ref()?;
+        let (wc, _, thc) = self.profile.at(t);
+        let ez: f64 = d.row.iter().zip(z).map(|(a, b)| a * b).sum();
+        let ev: f64 = d.row.iter().zip(zd).map(|(a, b)| a * b).sum();
+        Some(d.k * (d.ratio * (thc - self.lag0 - th) - ez) + d.c * (d.ratio * (wc - w) - ev))
+    }
+
+    /// Sensor rows on the basis.
+    pub fn sensor_rows(&self, model: &SystemModel) -> Vec<Vec<f64>> {
+        model.sensors.iter().map(|x| super::linear::row_on_basis(&self.basis, &x.row)).collect()
+    }
+
+    /// Commanded reference speed (rad/s) and angle at t.
+    pub fn command(&self, t: f64) -> (f64, f64) {
+        let (w, _, th) = self.profile.at(t);
+        (w, th)
+    }
+
+    /// The starting state: (q0, v0).
+    pub fn initial_state(&self) -> (Vec<f64>, Vec<f64>) {
+        let nd = self.ndof();
+        let mut q = vec![0.0; nd];
+        let mut v = vec![0.0; nd];
+        if self.free {
+            q[self.m] = -self.lag0;
+            v[self.m] = self.profile.at(0.0).0;
+        }
+        (q, v)
+    }
+}
+
+fn profile_of(model: &SystemModel, opts: &RunupOptions) -> anyhow::Result<Profile> {
+    let [lo, hi] = model.spec.operating.speed_range_rpm;
+    let (from, to) = (opts.from_rpm.unwrap_or(lo), opts.to_rpm.unwrap_or(hi));
+    if !(from.is_finite() && to.is_finite() && from >= 0.0 && to >= 0.0) {
+        return Err(InputError::in_file(&model.file, format!("run-up: --from {from} and --to {to} rpm must be finite and >= 0")).into());
+    }
+    let k = TAU / 60.0;
+    Ok(Profile { w0: from * k, w1: to * k, t_ramp: opts.duration_s })
+}
+
+impl DynamicProblem for NonlinearProblem {
+    fn ndof(&self) -> usize {
+        self.m + usize::from(self.free)
+    }
+
+    fn residual(&mut self, t: f64, q: &[f64], v: &[f64], a: &[f64], r: &mut [f64]) {
+        let m = self.m;
+        let (z, zd, zdd) = (&q[..m], &v[..m], &a[..m]);
+        let (th, w, wd) = self.spin(t, q, v, a);
+        r.iter_mut().for_each(|x| *x = 0.0);
+        let rz = &mut r[..m];
+        rz.copy_from_slice(zdd);
+        mdot(&self.k0, z, rz);
+        mdot(&self.c0, zd, rz);
+        let mut tmp = std::mem::take(&mut self.scratch);
+        tmp.iter_mut().for_each(|x| *x = 0.0);
+        mdot(&self.g, zd, &mut tmp);
+        for i in 0..m {
+            rz[i] += w * tmp[i];
+        }
+        tmp.iter_mut().for_each(|x| *x = 0.0);
+        mdot(&self.kw, z, &mut tmp);
+        for i in 0..m {
+            rz[i] += w * w * tmp[i];
+        }
+        self.scratch = tmp;
+        for cn in &mut self.conns {
+            let mut d = [0.0; 6];
+            let mut dv = [0.0; 6];
+            for k in 0..6 {
+                for j in 0..m {
+                    d[k] += cn.l[(k, j)] * z[j];
+                    dv[k] += cn.l[(k, j)] * zd[j];
+                }
+            }
+            let out = cn.law.evaluate(&RelativeState::from_q(&d, &dv));
+            let f = out.load();
+            for j in 0..m {
+                let s: f64 = (0..6).map(|k| cn.l[(k, j)] * f[k]).sum();
+                cn.last_load[j] = s;
+                rz[j] += s;
+            }
+            cn.last_state = out.state;
+        }
+        let mut m0 = vec![0.0; m];
+        let mut m1 = vec![0.0; m];
+        let mut m2 = vec![0.0; m];
+        self.coupling(th, [&mut m0, &mut m1, &mut m2]);
+        for j in 0..m {
+            rz[j] += wd * m0[j] + w * w * m1[j];
+        }
+        let td = self.drive_torque(t, z, zd, th, w);
+        if let (Some(tq), Some(d)) = (td, &self.drive) {
+            for j in 0..m {
+                rz[j] -= d.row[j] * tq;
+            }
+        }
+        if self.free {
+            let mut rt = self.j_spin * wd + self.drag_torque(w).0;
+            rt += (0..m).map(|j| m0[j] * zdd[j]).sum::<f64>();
+            if let (Some(tq), Some(d)) = (td, &self.drive) {
+                rt -= d.ratio * tq;
+            }
+            r[m] = rt;
+        }
+    }
+
+    fn tangent(&mut self, t: f64, q: &[f64], v: &[f64], a: &[f64], mut k: MatMut<'_, f64>, mut c: MatMut<'_, f64>, mut mm: MatMut<'_, f64>) {
+        let m = self.m;
+        let (z, zd, zdd) = (&q[..m], &v[..m], &a[..m]);
+        let (th, w, wd) = self.spin(t, q, v, a);
+        for j in 0..m {
+            for i in 0..m {
+                k[(i, j)] = self.k0[(i, j)] + w * w * self.kw[(i, j)];
+                c[(i, j)] = self.c0[(i, j)] + w * self.g[(i, j)];
+            }
+            mm[(j, j)] = 1.0;
+        }
+        for cn in &self.conns {
+            let mut d = [0.0; 6];
+            let mut dv = [0.0; 6];
+            for kk in 0..6 {
+                for j in 0..m {
+                    d[kk] += cn.l[(kk, j)] * z[j];
+                    dv[kk] += cn.l[(kk, j)] * zd[j];
+                }
+            }
+            let out = cn.law.evaluate(&RelativeState::from_q(&d, &dv));
+            // L^T k6 L and L^T c6 L.
+            let kl = Mat::<f64>::from_fn(6, m, |r, j| (0..6).map(|s| out.k[(r, s)] * cn.l[(s, j)]).sum());
+            let cl = Mat::<f64>::from_fn(6, m, |r, j| (0..6).map(|s| out.c[(r, s)] * cn.l[(s, j)]).sum());
+            for j in 0..m {
+                for i in 0..m {
+                    let (mut sk, mut sc) = (0.0, 0.0);
+                    for r in 0..6 {
+                        sk += cn.l[(r, i)] * kl[(r, j)];
+                        sc += cn.l[(r, i)] * cl[(r, j)];
+                    }
+                    k[(i, j)] += sk;
+                    c[(i, j)] += sc;
+                }
+            }
+        }
+        if let Some(d) = &self.drive {
+            for j in 0..m {
+                for i in 0..m {
+                    k[(i, j)] += d.k * d.row[i] * d.row[j];
+                    c[(i, j)] += d.c * d.row[i] * d.row[j];
+                }
+            }
+        }
+        if !self.free {
+            return;
+        }
+        let mut m0 = vec![0.0; m];
+        let mut m1 = vec![0.0; m];
+        let mut m2 = vec![0.0; m];
+        self.coupling(th, [&mut m0, &mut m1, &mut m2]);
+        let mut gz = vec![0.0; m];
+        mdot(&self.g, zd, &mut gz);
+        let mut kz = vec![0.0; m];
+        mdot(&self.kw, z, &mut kz);
+        for i in 0..m {
+            k[(i, m)] += wd * m1[i] + w * w * m2[i];
+            c[(i, m)] += gz[i] + 2.0 * w * kz[i] + 2.0 * w * m1[i];
+            mm[(i, m)] += m0[i];
+            mm[(m, i)] += m0[i];
+        }
+        k[(m, m)] += (0..m).map(|j| m1[j] * zdd[j]).sum::<f64>();
+        mm[(m, m)] += self.j_spin;
+        c[(m, m)] += self.drag_torque(w).1;
+        if let Some(d) = &self.drive {
+            // R_z -= row T, R_theta -= ratio T; dT/dtheta = -k ratio, dT/dz = -k row.
+            for i in 0..m {
+                k[(i, m)] += d.k * d.row[i] * d.ratio;
+                k[(m, i)] += d.k * d.ratio * d.row[i];
+                c[(i, m)] += d.c * d.row[i] * d.ratio;
+                c[(m, i)] += d.c * d.ratio * d.row[i];
+            }
+            k[(m, m)] += d.k * d.ratio * d.ratio;
+            c[(m, m)] += d.c * d.ratio * d.ratio;
+        }
+    }
+
+    fn commit(&mut self, _t: f64, q: &[f64], v: &[f64], _a: &[f64]) {
+        let m = self.m;
+        for cn in &mut self.conns {
+            let mut d = [0.0; 6];
+            let mut dv = [0.0; 6];
+            for k in 0..6 {
+                for j in 0..m {
+                    d[k] += cn.l[(k, j)] * q[j];
+                    dv[k] += cn.l[(k, j)] * v[j];
+                }
+            }
+            cn.law.commit(&RelativeState::from_q(&d, &dv));
+        }
+    }
+
+    fn diagnose(&self, r: &[f64]) -> String {
+        let worst = r.iter().position(|x| !x.is_finite()).or_else(|| r.iter().enumerate().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map(|x| x.0));
+        let Some(worst) = worst else { return "no DOFs".into() };
+        let base = format!("DOF {worst}: residual {:.3e}", r[worst]);
+        if worst == self.m {
+            return format!("the spin DOF (reference angle): {base}");
+        }
+        let by = self
+            .conns
+            .iter()
+            .filter(|c| c.last_load.get(worst).is_some_and(|x| x.is_finite()))
+            .max_by(|a, b| a.last_load[worst].abs().total_cmp(&b.last_load[worst].abs()));
+        let f = self.basis_hz.get(worst).copied().unwrap_or(f64::NAN);
+        match by {
+            Some(c) => format!(
+                "basis vector {worst} ({f:.1} Hz), largest connector load there from '{}' ({:.3e}; clearance {}, lift-off {}, slipping {}): {base}",
+                c.name, c.last_load[worst], c.last_state.in_clearance, c.last_state.lifted_off, c.last_state.slipping
+            ),
+            None => format!("basis vector {worst} ({f:.1} Hz): {base}"),
+        }
+    }
+
+    fn energy(&self, t: f64, q: &[f64], v: &[f64]) -> Option<crate::dynamics::Energy> {
+        let m = self.m;
+        let kin = 0.5 * v[..m].iter().map(|x| x * x).sum::<f64>() + if self.free { 0.5 * self.j_spin * v[m] * v[m] } else { 0.0 };
+        let _ = t;
+        let mut kz = vec![0.0; m];
+        mdot(&self.k0, &q[..m], &mut kz);
+        let pot = 0.5 * (0..m).map(|i| q[i] * kz[i]).sum::<f64>();
+        Some(crate::dynamics::Energy { kinetic: kin, potential: pot })
+    }
+}
+
+/// Speed drop figures of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpeedDrop {
+    /// Largest deficit commanded - actual reference speed (rpm).
+    pub max_deficit_rpm: f64,
+    /// Commanded reference speed there (rpm).
+    pub at_command_rpm: f64,
+    /// Time there (s).
+    pub at_time_s: f64,
+    /// Deficit at the end (rpm).
+    pub final_deficit_rpm: f64,
+}
+
+/// Time histories and figures of a nonlinear run.
+#[derive(Debug, Clone)]
+pub struct NonlinearResult {
+    /// The histories in the layout of the linear run-up (rpm and angle: the actual ones).
+    pub run: RunupResult,
+    /// Commanded reference speed (rpm) per sample.
+    pub rpm_command: Vec<f64>,
+    /// Speed drop.
+    pub speed_drop: SpeedDrop,
+    /// Why the run stopped early, if it did (results are kept up to there).
+    pub failure: Option<String>,
+    /// Integrator statistics.
+    pub stats: crate::dynamics::Stats,
+    /// Modal coordinates and connector count.
+    pub info: serde_json::Value,
+}
+
+/// Integrate the nonlinear run-up; no files written.
+pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<NonlinearResult> {
+    let mut prob = NonlinearProblem::build(solved, opts)?;
+    let model = &solved.model;
+    let file = &model.file;
+    let ro = &opts.runup;
+    if !(ro.duration_s.is_finite() && ro.duration_s >= 0.0 && ro.hold_s.is_finite() && ro.hold_s >= 0.0 && ro.duration_s + ro.hold_s > 0.0) {
+        return Err(InputError::in_file(file, format!("run-up: --duration {} s (and hold {} s) must be >= 0 with a positive total", ro.duration_s, ro.hold_s)).into());
+    }
+    let f_max = model.spec.analysis.f_max_hz;
+    let h = match ro.dt {
+        Some(d) => d,
+        None => {
+            if !(f_max.is_finite() && f_max > 0.0) {
+                return Err(InputError::in_file(file, format!("run-up: analysis.f_max_hz = {f_max} must be > 0 for the default step (or give --dt)")).into());
+            }
+            1.0 / (20.0 * f_max)
+        }
+    };
+    if !(h.is_finite() && h > 0.0) {
+        return Err(InputError::in_file(file, format!("run-up: --dt {h} s must be > 0")).into());
+    }
+    let t_end = ro.duration_s + ro.hold_s;
+    if t_end / h > 5.0e7 {
+        return Err(InputError::in_file(file, format!("run-up: {t_end} s at dt {h} s is more than 5e7 steps")).into());
+    }
+    let decim = if f_max > 0.0 { ((1.0 / (4.0 * f_max)) / h).floor().max(1.0) } else { 1.0 };
+    let dt_out = h * decim;
+    let rows = prob.sensor_rows(model);
+    let (q0, mut v0) = prob.initial_state();
+    if let Some((sensor, p)) = &opts.impulse {
+        let i = model.sensors.iter().position(|s| &s.name == sensor).ok_or_else(|| InputError::in_file(file, format!("impulse: '{sensor}' is not a sensor of the model")))?;
+        for j in 0..prob.modes() {
+            v0[j] += rows[i][j] * p;
+        }
+    }
+    let mut io = Options::new(ro.rho_inf, h, t_end)?;
+    io.record_every = 0;
+    io.record_states = false;
+    let mut integ = Integrator::new(&mut prob, io, 0.0, &q0, &v0, None)?;
+    let m = prob.modes();
+    let free = prob.free_spin();
+    let spin_of = |t: f64, q: &[f64], v: &[f64], pr: &Profile| -> (f64, f64) {
+        if free {
+            (q[m], v[m])
+        } else {
+            let (w, _, th) = pr.at(t);
+            (th, w)
+        }
+    };
+    let profile = prob.profile;
+    let n_out = (t_end / dt_out).floor() as usize + 1;
+    let mut sensors: Vec<Vec<f64>> = vec![Vec::with_capacity(n_out); rows.len()];
+    let mut speed = Vec::with_capacity(n_out);
+    let mut angle = Vec::with_capacity(n_out);
+    let mut push = |q: &[f64], v: &[f64], t: f64, sensors: &mut Vec<Vec<f64>>| {
+        for (y, r) in sensors.iter_mut().zip(&rows) {
+            y.push(r.iter().zip(q).map(|(a, b)| a * b).sum());
+        }
+        let (th, w) = spin_of(t, q, v, &profile);
+        angle.push(th);
+        speed.push(w);
+    };
+    push(&q0, &v0, 0.0, &mut sensors);
+    let (mut tp, mut qp, mut vp) = (0.0, q0.clone(), v0.clone());
+    let mut next = 1usize;
+    let res = integ.run_with_observer(&mut prob, &mut |st| {
+        while next < n_out && (next as f64) * dt_out <= st.t + 1e-9 * dt_out {
+            let ts = next as f64 * dt_out;
+            let a = if st.t > tp { ((ts - tp) / (st.t - tp)).clamp(0.0, 1.0) } else { 1.0 };
+            let q: Vec<f64> = qp.iter().zip(&st.q).map(|(x, y)| x + a * (y - x)).collect();
+            let v: Vec<f64> = vp.iter().zip(&st.v).map(|(x, y)| x + a * (y - x)).collect();
+            push(&q, &v, ts, &mut sensors);
+            next += 1;
+        }
+        tp = st.t;
+        qp.copy_from_slice(&st.q);
+        vp.copy_from_slice(&st.v);
+        true
+    });
+    let failure = match &res.status {
+        Status::Failed(f) => Some(format!("nonlinear run-up of '{}': {f}", file.display())),
+        _ => None,
+    };
+    let k_rpm = TAU / 60.0;
+    let ns = speed.len();
+    let rpm: Vec<f64> = speed.iter().map(|w| w / k_rpm).collect();
+    let rpm_command: Vec<f64> = (0..ns).map(|i| profile.at(i as f64 * dt_out).0 / k_rpm).collect();
+    let deficit: Vec<f64> = rpm_command.iter().zip(&rpm).map(|(a, b)| a - b).collect();
+    let (imax, dmax) = deficit.iter().enumerate().fold((0, f64::NEG_INFINITY), |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc });
+    let speed_drop = SpeedDrop {
+        max_deficit_rpm: if ns > 0 { dmax } else { 0.0 },
+        at_command_rpm: rpm_command.get(imax).copied().unwrap_or(0.0),
+        at_time_s: imax as f64 * dt_out,
+        final_deficit_rpm: deficit.last().copied().unwrap_or(0.0),
+    };
+    let info_loads = prob.load_info.clone();
+    let [from, to] = [profile.w0 / k_rpm, profile.w1 / k_rpm];
+    let summary = RunupSummary {
+        model: model.name.clone(),
+        reference: model.frames[model.reference].name.clone(),
+        rpm_range: [from, to],
+        duration_s: ro.duration_s,
+        hold_s: ro.hold_s,
+        dt_s: h,
+        dt_out_s: dt_out,
+        rho_inf: ro.rho_inf,
+        modes: m,
+        steps: res.stats.steps,
+        steps_per_second: res.stats.steps_per_second(),
+        newton_iterations_per_step: res.stats.newton_per_step(),
+        integration_s: res.stats.wall_seconds,
+        loads: info_loads,
+        order_peaks: Vec::new(),
+        whirl_order_peaks: Vec::new(),
+        files: Vec::new(),
+        units: "SI: time s, speed 1/min, angle rad, sensor readings m".into(),
+    };
+    let info = serde_json::json!({
+        "modes_at_rest": prob.counts[0],
+        "static_modes": prob.counts[1],
+        "basis": m,
+        "basis_max_hz": prob.basis_hz.iter().cloned().fold(0.0f64, f64::max),
+        "free_spin": free,
+        "spin_inertia_kg_m2": prob.j_spin,
+        "spin_field_stiffness_1_s2": prob.spin_stiffness_check,
+        "nonlinear_connectors": prob.connector_names(),
+        "drive": prob.drive_name(),
+        "refactorizations": res.stats.refactorizations,
+        "step_cuts": res.stats.step_cuts,
+    });
+    let run = RunupResult { dt_out, rpm_ref: rpm, theta_ref: angle, sensor_names: model.sensors.iter().map(|x| x.name.clone()).collect(), sensors, z_end: res.state.q[..m].to_vec(), summary };
+    Ok(NonlinearResult { run, rpm_command, speed_drop, failure, stats: res.stats.clone(), info })
+}
+
+/// Run the nonlinear run-up and write `out/` as the linear run-up does (runup.csv with the
+/// actual speeds and angles, orders, waterfall, orbit, rpm) plus speed.png (commanded and
+/// actual reference speed), speed_drop.png (their difference) and runup.json with
+/// `steps_per_second`, `newton_per_step` and `speed_drop`. A run that failed part-way writes
+/// what it has and then returns the failure as the error.
+pub fn run_nonlinear_runup(solved: &mut Solved, opts: &NonlinearOptions, out: &Path) -> anyhow::Result<(RunupSummary, NonlinearResult)> {
+    let res = simulate(solved, opts)?;
+    let mut ro = opts.runup.clone();
+    if res.failure.is_some() {
+        // Order analysis of a truncated ramp would be misleading.
+        ro.duration_s = 0.0;
+    }
+    let mut summary = super::runup::write_outputs(solved, &ro, &res.run, out)?;
+    let n = res.rpm_command.len();
+    let time: Vec<f64> = (0..n).map(|i| i as f64 * res.run.dt_out).collect();
+    if opts.runup.plots && n > 1 {
+        let name = &solved.model.frames[solved.model.reference].name;
+        let p = out.join("speed.png");
+        crate::plot::signal_plots::plot_rpm(&[("commanded", &time, &res.rpm_command), ("actual", &time, &res.run.rpm_ref)], &format!("{}: speed of '{name}' (nonlinear run-up)", solved.model.name), &p)?;
+        summary.files.push(p.display().to_string());
+        let deficit: Vec<f64> = res.rpm_command.iter().zip(&res.run.rpm_ref).map(|(a, b)| a - b).collect();
+        let p = out.join("speed_drop.png");
+        crate::plot::signal_plots::plot_rpm(&[("commanded - actual", &time, &deficit)], &format!("{}: speed deficit of '{name}'", solved.model.name), &p)?;
+        summary.files.push(p.display().to_string());
+    }
+    let mut v = serde_json::to_value(&summary)?;
+    if let Some(o) = v.as_object_mut() {
+        o.insert("nonlinear".into(), serde_json::Value::Bool(true));
+        o.insert("steps_per_second".into(), serde_json::json!(res.stats.steps_per_second()));
+        o.insert("newton_per_step".into(), serde_json::json!(res.stats.newton_per_step()));
+        o.insert("speed_drop".into(), serde_json::to_value(&res.speed_drop)?);
+        o.insert("reduced_model".into(), res.info.clone());
+        o.insert("failure".into(), res.failure.clone().map(serde_json::Value::String).unwrap_or(serde_json::Value::Null));
+    }
+    let p = out.join("runup.json");
+    crate::atomic_write::write_atomic(&p, serde_json::to_string_pretty(&v)?.as_bytes()).map_err(|e| anyhow::anyhow!("cannot write '{}': {e}", p.display()))?;
+    if let Some(f) = &res.failure {
+        anyhow::bail!("{f} (results up to there written to {})", out.display());
+    }
+    Ok((summary, res))
+}
+
+/// Text summary of a nonlinear run-up for the terminal.
+pub fn format_summary(s: &RunupSummary, r: &NonlinearResult) -> String {
+    let mut t = format!(
+        "{}: nonlinear run-up {:.0} -> {:.0} rpm ({}) in {} s (+{} s hold), dt {:.3e} s, {} basis vectors {}\n  {} steps in {:.2} s ({:.0} steps/s, {:.2} Newton iterations/step, {} factorizations, {} step cuts)\n  speed drop: largest deficit {:.1} rpm at {:.0} rpm commanded (t = {:.2} s)\n",
+        s.model, s.rpm_range[0], s.rpm_range[1], s.reference, s.duration_s, s.hold_s, s.dt_s, s.modes, r.info,
+        s.steps, s.integration_s, r.stats.steps_per_second(), r.stats.newton_per_step(), r.stats.refactorizations, r.stats.step_cuts,
+        r.speed_drop.max_deficit_rpm, r.speed_drop.at_command_rpm, r.speed_drop.at_time_s
+    );
+    for p in &s.order_peaks {
+        t += &format!("  {:<10} order {:<6.3} {:<12} peak {:.3e} {} at {:.0} rpm\n", p.label, p.order, p.sensor, p.peak_amplitude, p.unit, p.peak_rpm);
+    }
+    for p in &s.whirl_order_peaks {
+        t += &format!("  {:<10} order {:<6.3} {:<24} peak {:.3e} {} at {:.0} rpm\n", p.label, p.order, p.sensor, p.peak_amplitude, p.unit, p.peak_rpm);
+    }
+    for f in &s.files {
+        t += &format!("  wrote {f}\n");
+    }
+    t
+}

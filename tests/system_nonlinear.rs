@@ -1,0 +1,203 @@
+//! Nonlinear run-up of the system model (system::nonlinear) against independent references:
+//! the linear analysis' Campbell frequencies (free decay at constant speed), the harmonic
+//! solution of a Jeffcott rotor (steady imbalance response), the Sommerfeld speed drop of a
+//! compliantly driven rotor at its critical speed, and the softening of a bearing clearance.
+
+use rotorcms::system::commands::{solve, Solved, SystemOptions};
+use rotorcms::system::linear::{self, Whirl};
+use rotorcms::system::nonlinear::{self, NonlinearOptions};
+use rotorcms::system::runup::{self, RunupOptions};
+use std::f64::consts::TAU;
+use std::path::Path;
+
+fn load(name: &str) -> Solved {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let opts = SystemOptions { cache_dir: root.join("reductions/cache"), ..Default::default() };
+    solve(&root.join("tests/data/nonlinear").join(name), &opts, &|_: &str| {}).expect("test model solves")
+}
+
+fn opts(from: f64, to: f64, duration: f64, hold: f64, dt: Option<f64>) -> NonlinearOptions {
+    NonlinearOptions { runup: RunupOptions { from_rpm: Some(from), to_rpm: Some(to), duration_s: duration, hold_s: hold, dt, plots: false, ..Default::default() }, ..Default::default() }
+}
+
+/// |sum_k z_k e^{-i w t_k}| of a complex signal.
+fn dft_abs(x: &[f64], y: &[f64], dt: f64, f: f64) -> f64 {
+    let (mut re, mut im) = (0.0, 0.0);
+    let w = TAU * f * dt;
+    for k in 0..x.len() {
+        let (s, c) = (w * k as f64).sin_cos();
+        // (x + i y)(c - i s)
+        re += x[k] * c + y[k] * s;
+        im += y[k] * c - x[k] * s;
+    }
+    re.hypot(im)
+}
+
+/// The spectral peak of x + i y nearest to the signed frequency `f` (Hz; negative =
+/// backward whirl), searched within +-3 %, refined by a parabola through the top three points;
+/// None when the largest value sits at the edge of the search band (no peak there).
+fn peak_near(x: &[f64], y: &[f64], dt: f64, f: f64) -> Option<f64> {
+    let n = 600;
+    let grid: Vec<f64> = (0..=n).map(|i| f * (0.97 + 0.06 * i as f64 / n as f64)).collect();
+    let a: Vec<f64> = grid.iter().map(|&g| dft_abs(x, y, dt, g)).collect();
+    let i = (1..n).max_by(|&p, &q| a[p].total_cmp(&a[q])).unwrap();
+    if i <= 1 || i >= n - 1 {
+        return None;
+    }
+    let (y0, y1, y2) = (a[i - 1].ln(), a[i].ln(), a[i + 1].ln());
+    let d = 0.5 * (y0 - y2) / (y0 - 2.0 * y1 + y2);
+    Some(grid[i] + d * (grid[1] - grid[0]))
+}
+
+#[test]
+fn free_decay_at_constant_speed_gives_the_campbell_frequencies() {
+    let mut s = load("jeffcott.toml");
+    let rpm = 3000.0;
+    let camp = linear::campbell(&s.model, &s.basis, &[rpm], None, 300.0).unwrap();
+    let mut o = opts(rpm, rpm, 0.0, 3.0, Some(5.0e-5));
+    o.runup.imbalance = false;
+    o.impulse = Some(("probe_x".into(), 0.05));
+    let r = nonlinear::simulate(&mut s, &o).unwrap();
+    assert!(r.failure.is_none(), "{:?}", r.failure);
+    let ix = r.run.sensor_names.iter().position(|n| n == "probe_x").unwrap();
+    let iy = r.run.sensor_names.iter().position(|n| n == "probe_y").unwrap();
+    let (x, y, dt) = (&r.run.sensors[ix], &r.run.sensors[iy], r.run.dt_out);
+    assert!(x.iter().any(|v| v.abs() > 1e-6), "the impulse must excite the rotor");
+    let mut checked = 0;
+    for m in &camp.modes {
+        let (f, w) = (m.frequencies_hz[0], m.whirl[0]);
+        // Whirling modes at their sign; a degenerate pair (the lateral modes, independent of
+        // speed) is "mixed" and looked for at both signs; the axial mode, not seen by the
+        // lateral probe, shows no peak.
+        let signs: &[f64] = match w {
+            Whirl::Forward => &[1.0],
+            Whirl::Backward => &[-1.0],
+            Whirl::Mixed => &[1.0, -1.0],
+        };
+        for &sign in signs {
+            let Some(fp) = peak_near(x, y, dt, sign * f) else {
+                assert_eq!(w, Whirl::Mixed, "{w:?} mode {f} Hz: no peak in the free decay");
+                continue;
+            };
+            let fp = fp.abs();
+            let err = fp / f - 1.0;
+            eprintln!("Campbell {f:.3} Hz ({w:?}, {}) at {rpm} rpm; free decay {fp:.3} Hz ({:+.3} %)", if sign > 0.0 { "+" } else { "-" }, 100.0 * err);
+            assert!(err.abs() < 0.005, "{w:?} mode {f} Hz: free decay gives {fp} Hz");
+            checked += 1;
+        }
+    }
+    // Lateral pair at +-50 Hz (each of the two degenerate modes), tilt backward and forward
+    // (split by Jp/Id): at least four peaks, every one on its Campbell frequency.
+    assert!(checked >= 4, "expected the lateral and tilt modes in {:?}", camp.modes.iter().map(|m| (m.frequencies_hz[0], m.whirl[0])).collect::<Vec<_>>());
+}
+
+#[test]
+fn jeffcott_steady_imbalance_response_equals_the_harmonic_solution() {
+    let mut s = load("jeffcott.toml");
+    let (loads, _) = runup::rotating_loads(&s, true, true).unwrap();
+    // Near the resonance the period error of the scheme shifts the phase: a finer step there.
+    for (rpm, dt) in [(2500.0, None), (2950.0, Some(5.0e-5))] {
+        let r = nonlinear::simulate(&mut s, &opts(0.0, rpm, 1.0, 3.0, dt)).unwrap();
+        assert!(r.failure.is_none());
+        let h = runup::harmonic_response(&s, &loads, rpm * TAU / 60.0).unwrap();
+        let dt = r.run.dt_out;
+        let n = r.run.theta_ref.len();
+        let from = n - (0.5 / dt) as usize;
+        for (si, name) in r.run.sensor_names.iter().enumerate() {
+            // Least squares y = A cos(theta) + B sin(theta) over the last 0.5 s.
+            let (mut cc, mut ss, mut cs, mut yc, mut ys) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            for k in from..n {
+                let (sn, c) = r.run.theta_ref[k].sin_cos();
+                let yv = r.run.sensors[si][k];
+                cc += c * c;
+                ss += sn * sn;
+                cs += c * sn;
+                yc += yv * c;
+                ys += yv * sn;
+            }
+            let det = cc * ss - cs * cs;
+            let a = (yc * ss - ys * cs) / det;
+            let b = (ys * cc - yc * cs) / det;
+            // reading = Re(Y e^{i theta}) = Re Y cos - Im Y sin.
+            let yh = h[0][si];
+            let err = ((a - yh.re).powi(2) + (-b - yh.im).powi(2)).sqrt() / yh.norm();
+            eprintln!("{rpm} rpm {name}: time integration {:.4e} m, harmonic {:.4e} m, complex difference {:.3} %", a.hypot(b), yh.norm(), 100.0 * err);
+            assert!(err < 0.01, "{name} at {rpm} rpm: {err}");
+        }
+    }
+}
+
+/// Commanded minus actual speed (rpm) per sample.
+fn deficit(r: &nonlinear::NonlinearResult) -> Vec<f64> {
+    r.rpm_command.iter().zip(&r.run.rpm_ref).map(|(a, b)| a - b).collect()
+}
+
+#[test]
+fn compliant_drive_speed_drops_at_the_critical_speed() {
+    let mut s = load("jeffcott_drive.toml");
+    let speeds: Vec<f64> = (0..=120).map(|i| 50.0 * i as f64).collect();
+    let camp = linear::campbell(&s.model, &s.basis, &speeds, None, 300.0).unwrap();
+    let crit = camp
+        .critical_speeds
+        .iter()
+        .find(|c| c.order == "1x rotor" && c.frequency_hz > 10.0 && c.frequency_hz < 100.0)
+        .map(|c| c.rpm)
+        .expect("a 1x crossing of the lateral mode");
+    let dir = std::env::temp_dir().join(format!("rotorcms_test_nonlinear_{}", std::process::id()));
+    let o = opts(0.0, 6000.0, 10.0, 0.0, None);
+    let (_, with) = nonlinear::run_nonlinear_runup(&mut s, &NonlinearOptions { runup: RunupOptions { plots: true, ..o.runup.clone() }, ..o.clone() }, &dir).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("runup.json")).unwrap()).unwrap();
+    for key in ["steps_per_second", "newton_per_step"] {
+        assert!(json[key].as_f64().is_some_and(|v| v > 0.0), "runup.json lacks {key}");
+    }
+    assert!(json["speed_drop"]["max_deficit_rpm"].as_f64().is_some());
+    for f in ["runup.csv", "orders.png", "waterfall.png", "orbit.png", "rpm.png", "speed.png", "speed_drop.png"] {
+        assert!(dir.join(f).metadata().map(|m| m.len() > 100).unwrap_or(false), "{f} missing");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut o2 = o.clone();
+    o2.runup.imbalance = false;
+    let without = nonlinear::simulate(&mut s, &o2).unwrap();
+    assert!(with.failure.is_none() && without.failure.is_none());
+    let (dw, d0) = (deficit(&with), deficit(&without));
+    let extra: Vec<f64> = dw.iter().zip(&d0).map(|(a, b)| a - b).collect();
+    let (imax, emax) = extra.iter().enumerate().fold((0, f64::MIN), |a, (i, &e)| if e > a.1 { (i, e) } else { a });
+    let at = with.rpm_command[imax];
+    let near = |rpm: f64| {
+        let i = with.rpm_command.iter().position(|&c| c >= rpm).unwrap();
+        extra[i]
+    };
+    eprintln!(
+        "critical {crit:.0} rpm; speed deficit from the imbalance: peak {emax:.1} rpm at {at:.0} rpm commanded; {:.2} rpm at 0.5 x critical, {:.2} rpm at 1.7 x critical; {} steps at {:.0} steps/s, {:.2} Newton/step",
+        near(0.5 * crit),
+        near(1.7 * crit),
+        with.stats.steps,
+        with.stats.steps_per_second(),
+        with.stats.newton_per_step()
+    );
+    assert!(emax > 20.0, "the resonance must pull the speed down noticeably (peak extra deficit {emax} rpm)");
+    assert!(at > 0.95 * crit && at < 1.3 * crit, "the speed drop peaks at {at} rpm, not near the critical speed {crit}");
+    assert!(near(0.5 * crit).abs() < 0.1 * emax, "below the critical the imbalance must barely load the drive");
+    assert!(near(1.7 * crit).abs() < 0.2 * emax, "above the critical the speed must recover");
+}
+
+#[test]
+fn bearing_clearance_lowers_the_resonance_speed() {
+    let peak = |name: &str| -> (f64, f64) {
+        let mut s = load(name);
+        let r = nonlinear::simulate(&mut s, &opts(0.0, 6000.0, 10.0, 0.0, None)).unwrap();
+        assert!(r.failure.is_none());
+        let i = r.run.sensor_names.iter().position(|n| n == "disk_x").unwrap();
+        let (_, p) = runup::order_peaks(&r.run.sensors[i], r.run.dt_out, &r.run.rpm_ref, &[("1x".into(), 1.0)]).unwrap();
+        let speeds: Vec<f64> = (0..=120).map(|i| 50.0 * i as f64).collect();
+        let camp = linear::campbell(&s.model, &s.basis, &speeds, None, 300.0).unwrap();
+        let crit = camp.critical_speeds.iter().filter(|c| c.order == "1x rotor" && c.frequency_hz < 100.0).map(|c| c.rpm).fold(f64::NAN, f64::max);
+        (p[0].1, crit)
+    };
+    let (p_lin, c_lin) = peak("jeffcott_bearing.toml");
+    let (p_gap, _) = peak("jeffcott_clearance.toml");
+    eprintln!("1x peak: bearing without clearance {p_lin:.0} rpm (Campbell {c_lin:.0} rpm), with 40 um clearance {p_gap:.0} rpm ({:+.2} %)", 100.0 * (p_gap / p_lin - 1.0));
+    // The sweep delays the peak a little above the critical speed of the linear bearing.
+    assert!(p_lin > c_lin && p_lin < 1.05 * c_lin, "no-clearance peak {p_lin} vs Campbell {c_lin}");
+    assert!(p_gap < 0.97 * p_lin, "clearance must soften: {p_gap} vs {p_lin} rpm");
+}

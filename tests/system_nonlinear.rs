@@ -201,3 +201,31 @@ fn bearing_clearance_lowers_the_resonance_speed() {
     assert!(p_lin > c_lin && p_lin < 1.05 * c_lin, "no-clearance peak {p_lin} vs Campbell {c_lin}");
     assert!(p_gap < 0.97 * p_lin, "clearance must soften: {p_gap} vs {p_lin} rpm");
 }
+
+#[test]
+fn default_model_with_linear_connectors_reproduces_the_linear_runup() {
+    // Only the drive and the free spin are nonlinear: the run-up must match the linear one
+    // (prescribed speed, same basis up to the static modes) while the speed follows the
+    // command closely (the drive is stiff against the small imbalance and tumble reactions).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let so = SystemOptions { cache_dir: root.join("reductions/cache"), ..Default::default() };
+    let mut s = solve(&root.join("substructures/coring_tool.toml"), &so, &|_: &str| {}).unwrap();
+    let ro = RunupOptions { plots: false, ..Default::default() };
+    let dir = std::env::temp_dir().join(format!("rotorcms_test_nonlinear_default_{}", std::process::id()));
+    let lin = runup::run_runup(&s, &ro, &dir.join("linear")).unwrap();
+    let (nl, r) = nonlinear::run_nonlinear_runup(&mut s, &NonlinearOptions { runup: ro, ..Default::default() }, &dir.join("nonlinear")).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(r.info["free_spin"], serde_json::Value::Bool(true));
+    let fwd = |sum: &runup::RunupSummary, label: &str| {
+        let p = sum.whirl_order_peaks.iter().find(|p| p.label == label && p.sensor.ends_with("forward")).unwrap();
+        (p.peak_rpm, p.peak_amplitude)
+    };
+    for label in ["1x shaft", "1x sleeve"] {
+        let ((rl, al), (rn, an)) = (fwd(&lin, label), fwd(&nl, label));
+        eprintln!("{label}: linear run-up peak {al:.4e} m at {rl:.0} rpm, nonlinear (free spin, drive) {an:.4e} m at {rn:.0} rpm ({:+.2} %, amplitude {:+.2} %)", 100.0 * (rn / rl - 1.0), 100.0 * (an / al - 1.0));
+        assert!((rn / rl - 1.0).abs() < 0.005, "{label}: {rn} vs {rl} rpm");
+        assert!((an / al - 1.0).abs() < 0.03, "{label}: {an} vs {al} m");
+    }
+    eprintln!("speed drop {:?}; {} steps, {:.0} steps/s, {:.2} Newton/step", r.speed_drop, r.stats.steps, r.stats.steps_per_second(), r.stats.newton_per_step());
+    assert!(r.speed_drop.max_deficit_rpm < 30.0);
+}

@@ -239,6 +239,42 @@ pub enum Command {
         #[command(flatten)]
         sys: SystemArgs,
     },
+    /// Simulated hammer test by nonlinear time integration: a force pulse at a sensor point,
+    /// H1 FRFs of every sensor, one run per force (the FRF of a nonlinear model changes with
+    /// the force): hammer.json, CSVs, hammer_frf_<sensor>.png.
+    Hammer {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Sensor whose point and direction take the hit.
+        #[arg(long)]
+        at: String,
+        /// Peak force(s) of the hit (N), comma separated.
+        #[arg(long, value_delimiter = ',', required = true)]
+        force: Vec<f64>,
+        /// Pulse duration (s), default 0.25 / f_max.
+        #[arg(long)]
+        width: Option<f64>,
+        /// Constant reference speed (rpm).
+        #[arg(long, default_value_t = 0.0)]
+        rpm: f64,
+        /// Record length (s).
+        #[arg(long, default_value_t = 2.0)]
+        duration: f64,
+        /// Time step (s), default 1 / (20 f_max).
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Further connectors to evaluate nonlinearly (comma separated).
+        #[arg(long, value_delimiter = ',')]
+        nonlinear_connectors: Vec<String>,
+        /// Exponential window time constant (s), default a quarter of the record; 0: none.
+        #[arg(long)]
+        exp_tau: Option<f64>,
+        /// Output directory.
+        #[arg(long, default_value = "hammer")]
+        out: PathBuf,
+        #[command(flatten)]
+        sys: SystemArgs,
+    },
     /// Parameter study on a system file: variants in parallel, resumable results, CSV, plots.
     Study {
         /// Study file (.toml).
@@ -399,6 +435,26 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             let s = crate::system::runup::run_runup(&solved, &opts, &out)?;
             println!("{}", crate::system::runup::format_summary(&s));
+            Ok(())
+        }
+        Command::Hammer { system, at, force, width, rpm, duration, dt, nonlinear_connectors, exp_tau, out, sys } => {
+            let exp_tau_s = match exp_tau {
+                None => Some(0.25 * duration),
+                Some(t) if t > 0.0 => Some(t),
+                Some(_) => None,
+            };
+            let mut solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
+            let o = crate::system::nonlinear::HammerOptions { at, forces_n: force, width_s: width, rpm, duration_s: duration, dt, nonlinear_connectors, exp_tau_s, plots: true };
+            let (peaks, v) = crate::system::nonlinear::run_hammer(&mut solved, &o, &out)?;
+            for p in &peaks {
+                println!("  hit {:>8.1} N  {:<12} largest |H1| {:.3e} m/N at {:.2} Hz", p.force_n, p.sensor, p.peak_m_per_n, p.peak_hz);
+            }
+            if let Some(files) = v["files"].as_array() {
+                for f in files {
+                    println!("  wrote {}", f.as_str().unwrap_or(""));
+                }
+            }
+            println!("  wrote {}", out.join("hammer.json").display());
             Ok(())
         }
         Command::Modal { mesh, modes, fmax, material, c3d20r_mass, json, vtu, png } => {

@@ -229,3 +229,30 @@ fn default_model_with_linear_connectors_reproduces_the_linear_runup() {
     eprintln!("speed drop {:?}; {} steps, {:.0} steps/s, {:.2} Newton/step", r.speed_drop, r.stats.steps, r.stats.steps_per_second(), r.stats.newton_per_step());
     assert!(r.speed_drop.max_deficit_rpm < 30.0);
 }
+
+#[test]
+fn hammer_frf_by_time_integration_equals_the_linear_frf_and_shifts_with_clearance() {
+    // Linear Jeffcott rotor: the H1 of a simulated hit (6 s record, decayed, no window)
+    // against the modal FRF of the linear analysis.
+    let mut s = load("jeffcott.toml");
+    let dir = std::env::temp_dir().join(format!("rotorcms_test_hammer_{}", std::process::id()));
+    let o = nonlinear::HammerOptions { at: "disk_x".into(), forces_n: vec![10.0], width_s: None, rpm: 0.0, duration_s: 6.0, dt: None, nonlinear_connectors: vec![], exp_tau_s: None, plots: true };
+    let (peaks, _) = nonlinear::run_hammer(&mut s, &o, &dir).unwrap();
+    assert!(dir.join("hammer.json").exists() && dir.join("hammer_frf_disk_x.png").exists());
+    let p = peaks.iter().find(|p| p.sensor == "disk_x").unwrap();
+    let fr: Vec<f64> = (0..4001).map(|i| 45.0 + 10.0 * i as f64 / 4000.0).collect();
+    let h = linear::frf(&s.model, &s.basis, "disk_x", "disk_x", &fr, 0.0, linear::FrfKind::Receptance).unwrap();
+    let (i, hm) = h.iter().enumerate().map(|(i, z)| (i, z.norm())).max_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    eprintln!("hammer H1 peak {:.3e} m/N at {:.3} Hz; linear FRF peak {hm:.3e} m/N at {:.3} Hz", p.peak_m_per_n, p.peak_hz, fr[i]);
+    assert!((p.peak_hz / fr[i] - 1.0).abs() < 0.005, "peak frequency {} vs {}", p.peak_hz, fr[i]);
+    assert!((p.peak_m_per_n / hm - 1.0).abs() < 0.05, "peak magnitude {} vs {hm}", p.peak_m_per_n);
+    // With 40 um radial play the lateral peak depends on the force: a hit that stays mostly
+    // inside the play rings at a lower frequency than one that drives the rotor far beyond it.
+    let mut s = load("jeffcott_clearance.toml");
+    let o = nonlinear::HammerOptions { forces_n: vec![30.0, 3000.0], exp_tau_s: Some(0.5), duration_s: 2.0, plots: false, ..o };
+    let (peaks, _) = nonlinear::run_hammer(&mut s, &o, &dir).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let f: Vec<f64> = peaks.iter().filter(|p| p.sensor == "disk_x").map(|p| p.peak_hz).collect();
+    eprintln!("clearance: H1 peak at {:.2} Hz (30 N), {:.2} Hz (3000 N)", f[0], f[1]);
+    assert!(f[0] < 0.9 * f[1], "the peak must rise with the force through the play: {f:?}");
+}

@@ -49,11 +49,37 @@ pub struct NonlinearOptions {
     pub impulse: Option<(String, f64)>,
     /// Override of `nonlinear.f_cut_hz`.
     pub f_cut_hz: Option<f64>,
+    /// An external force pulse (hammer impact) at a sensor point along its direction.
+    pub pulse: Option<ForcePulse>,
+    /// Output sample interval (s); default the step times floor(1 / (4 f_max h)).
+    pub dt_out: Option<f64>,
+}
+
+/// A hammer impact: F(t) = peak sin^2(pi (t - t0) / width) for t0 <= t <= t0 + width, at the
+/// point of sensor `sensor` along its direction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForcePulse {
+    /// Sensor whose point and direction take the force.
+    pub sensor: String,
+    /// Peak force (N).
+    pub peak_n: f64,
+    /// Pulse duration (s).
+    pub width_s: f64,
+    /// Start (s).
+    pub t0_s: f64,
+}
+
+impl ForcePulse {
+    /// Force (N) at time t.
+    pub fn at(&self, t: f64) -> f64 {
+        let x = (t - self.t0_s) / self.width_s;
+        if (0.0..=1.0).contains(&x) { self.peak_n * (std::f64::consts::PI * x).sin().powi(2) } else { 0.0 }
+    }
 }
 
 impl Default for NonlinearOptions {
     fn default() -> Self {
-        NonlinearOptions { runup: RunupOptions::default(), nonlinear_connectors: Vec::new(), prescribed_speed: false, impulse: None, f_cut_hz: None }
+        NonlinearOptions { runup: RunupOptions::default(), nonlinear_connectors: Vec::new(), prescribed_speed: false, impulse: None, f_cut_hz: None, pulse: None, dt_out: None }
     }
 }
 
@@ -107,6 +133,8 @@ pub struct NonlinearProblem {
     /// psi^T K psi / psi^T M psi of the rigid spin field (1/s^2): zero for a consistent tree.
     pub spin_stiffness_check: f64,
     scratch: Vec<f64>,
+    /// External force pulse and its modal row.
+    pulse: Option<(ForcePulse, Vec<f64>)>,
 }
 
 fn dense_of(a: &SparseColMat<usize, f64>, t: &Mat<f64>) -> Mat<f64> {
@@ -438,7 +466,16 @@ impl NonlinearProblem {
             counts: [keep.len(), ns],
             spin_stiffness_check: if j_spin > 0.0 { (psi_k - spin_k_drive) / j_spin } else { 0.0 },
             scratch: vec![0.0; m],
+            pulse: None,
         };
+        if let Some(p) = &opts.pulse {
+            let i = model.sensors.iter().position(|x| x.name == p.sensor).ok_or_else(|| InputError::in_file(&model.file, format!("hammer: '{}' is not a sensor of the model", p.sensor)))?;
+            if !(p.peak_n.is_finite() && p.width_s.is_finite() && p.width_s > 0.0 && p.t0_s.is_finite() && p.t0_s >= 0.0) {
+                return Err(InputError::in_file(&model.file, format!("hammer: force {} N, width {} s, start {} s must be finite, width > 0", p.peak_n, p.width_s, p.t0_s)).into());
+            }
+            let row = super::linear::row_on_basis(&prob.basis, &model.sensors[i].row);
+            prob.pulse = Some((p.clone(), row));
+        }
         if let (true, Some(d)) = (free, &prob.drive) {
             let (w0, a0, _) = profile.at(0.0);
             let t_need = prob.drag_torque(w0).0 + j_spin * a0;
@@ -594,6 +631,12 @@ impl DynamicProblem for NonlinearProblem {
         self.coupling(th, [&mut m0, &mut m1, &mut m2]);
         for j in 0..m {
             rz[j] += wd * m0[j] + w * w * m1[j];
+        }
+        if let Some((p, row)) = &self.pulse {
+            let f = p.at(t);
+            for j in 0..m {
+                rz[j] -= row[j] * f;
+            }
         }
         let td = self.drive_torque(t, z, zd, th, w);
         if let (Some(tq), Some(d)) = (td, &self.drive) {
@@ -792,7 +835,11 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
     if t_end / h > 5.0e7 {
         return Err(InputError::in_file(file, format!("run-up: {t_end} s at dt {h} s is more than 5e7 steps")).into());
     }
-    let decim = if f_max > 0.0 { ((1.0 / (4.0 * f_max)) / h).floor().max(1.0) } else { 1.0 };
+    let decim = match opts.dt_out {
+        Some(d) if d.is_finite() && d > 0.0 => (d / h).round().max(1.0),
+        _ if f_max > 0.0 => ((1.0 / (4.0 * f_max)) / h).floor().max(1.0),
+        _ => 1.0,
+    };
     let dt_out = h * decim;
     let rows = prob.sensor_rows(model);
     let (q0, mut v0) = prob.initial_state();
@@ -961,4 +1008,124 @@ pub fn format_summary(s: &RunupSummary, r: &NonlinearResult) -> String {
         t += &format!("  wrote {f}\n");
     }
     t
+}
+
+/// Settings of a simulated hammer test.
+#[derive(Debug, Clone)]
+pub struct HammerOptions {
+    /// Sensor whose point and direction take the hit.
+    pub at: String,
+    /// Peak forces (N), one run each (a nonlinear FRF changes with the force).
+    pub forces_n: Vec<f64>,
+    /// Pulse duration (s); default 0.25 / f_max.
+    pub width_s: Option<f64>,
+    /// Constant reference speed (rpm).
+    pub rpm: f64,
+    /// Record length (s).
+    pub duration_s: f64,
+    /// Time step (s); default 1 / (20 f_max).
+    pub dt: Option<f64>,
+    /// Connectors evaluated nonlinearly besides those marked in the file.
+    pub nonlinear_connectors: Vec<String>,
+    /// Time constant of the exponential window (s) on force and response (adds 1/tau to
+    /// every decay rate); None: no window (the record must be long enough to decay).
+    pub exp_tau_s: Option<f64>,
+    /// Write PNGs.
+    pub plots: bool,
+}
+
+/// Peak of one simulated FRF.
+#[derive(Debug, Clone, Serialize)]
+pub struct HammerPeak {
+    /// Peak force of the hit (N).
+    pub force_n: f64,
+    /// Response sensor.
+    pub sensor: String,
+    /// Frequency of the largest |H1| between 2 Hz and f_max (Hz).
+    pub peak_hz: f64,
+    /// |H1| there (m/N).
+    pub peak_m_per_n: f64,
+}
+
+/// Simulated hammer test: for every force a run at constant speed (no imbalance or tumble
+/// loads) with a sin^2 pulse at the sensor point, the H1 FRF of every sensor against the
+/// force (one hit, optional exponential window), and `out/`: hammer.json,
+/// hammer_<F>N.csv, hammer_frf_<sensor>.png (one curve per force).
+pub fn run_hammer(solved: &mut Solved, o: &HammerOptions, out: &Path) -> anyhow::Result<(Vec<HammerPeak>, serde_json::Value)> {
+    let file = solved.model.file.clone();
+    let f_max = solved.model.spec.analysis.f_max_hz;
+    if !(f_max.is_finite() && f_max > 0.0) {
+        return Err(InputError::in_file(&file, format!("hammer: analysis.f_max_hz = {f_max} must be > 0")).into());
+    }
+    if o.forces_n.is_empty() || o.forces_n.iter().any(|f| !(f.is_finite() && *f != 0.0)) {
+        return Err(InputError::Entity(format!("hammer: --force {:?} must list finite non-zero forces (N)", o.forces_n)).into());
+    }
+    if !(o.duration_s.is_finite() && o.duration_s > 0.0) {
+        return Err(InputError::Entity(format!("hammer: --duration {} s must be > 0", o.duration_s)).into());
+    }
+    let h = o.dt.unwrap_or(1.0 / (20.0 * f_max));
+    let width = o.width_s.unwrap_or(0.25 / f_max);
+    std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("cannot create output directory '{}': {e}", out.display()))?;
+    let mut peaks = Vec::new();
+    let mut curves: Vec<(f64, Vec<crate::signal::Frf>)> = Vec::new();
+    let mut names = Vec::new();
+    let mut runs = Vec::new();
+    for &f in &o.forces_n {
+        let pulse = ForcePulse { sensor: o.at.clone(), peak_n: f, width_s: width, t0_s: 5.0 * h };
+        let no = NonlinearOptions {
+            runup: RunupOptions { from_rpm: Some(o.rpm), to_rpm: Some(o.rpm), duration_s: 0.0, hold_s: o.duration_s, dt: Some(h), imbalance: false, tumble: false, plots: false, ..Default::default() },
+            nonlinear_connectors: o.nonlinear_connectors.clone(),
+            prescribed_speed: true,
+            pulse: Some(pulse.clone()),
+            dt_out: Some(h),
+            ..Default::default()
+        };
+        let r = simulate(solved, &no)?;
+        if let Some(fl) = &r.failure {
+            anyhow::bail!("hammer at {f} N: {fl}");
+        }
+        let dt = r.run.dt_out;
+        let n = r.run.sensors.first().map(Vec::len).unwrap_or(0);
+        let force: Vec<f64> = (0..n).map(|k| pulse.at(k as f64 * dt)).collect();
+        let win = crate::signal::frf::ImpactWindows { force_width: None, force_pre: 0.0, exp_tau: o.exp_tau_s };
+        let mut frfs = Vec::new();
+        for (si, y) in r.run.sensors.iter().enumerate() {
+            let frf = crate::signal::frf::frf_impact(&[force.clone()], &[y.clone()], dt, &win)?;
+            let (pf, pm) = frf.peak(2.0, f_max).unwrap_or((f64::NAN, f64::NAN));
+            peaks.push(HammerPeak { force_n: f, sensor: r.run.sensor_names[si].clone(), peak_hz: pf, peak_m_per_n: pm });
+            frfs.push(frf);
+        }
+        let mut ch = vec![crate::signal::Channel::new("force", "N", force)];
+        for (nm, y) in r.run.sensor_names.iter().zip(&r.run.sensors) {
+            ch.push(crate::signal::Channel::new(nm.clone(), "m", y.clone()));
+        }
+        let p = out.join(format!("hammer_{f}N.csv"));
+        crate::signal::TimeData::from_parts(0.0, dt, ch)?.write_csv(&p).map_err(|e| anyhow::anyhow!("cannot write '{}': {e}", p.display()))?;
+        runs.push(serde_json::json!({"force_n": f, "steps": r.stats.steps, "steps_per_second": r.stats.steps_per_second(), "newton_per_step": r.stats.newton_per_step(), "csv": p.display().to_string()}));
+        names = r.run.sensor_names.clone();
+        curves.push((f, frfs));
+    }
+    let mut files = Vec::new();
+    if o.plots {
+        for (si, name) in names.iter().enumerate() {
+            let labels: Vec<String> = curves.iter().map(|(f, _)| format!("{f} N")).collect();
+            let fc: Vec<crate::plot::signal_plots::FrfCurve> = curves
+                .iter()
+                .zip(&labels)
+                .map(|((_, frfs), l)| crate::plot::signal_plots::FrfCurve { label: l, freq: &frfs[si].freq, h: &frfs[si].h1 })
+                .collect();
+            let p = out.join(format!("hammer_frf_{name}.png"));
+            crate::plot::signal_plots::plot_frf(&fc, 2.0, f_max, "m/N", &format!("{}: {name} / hit at {} ({} rpm, time integration, H1)", solved.model.name, o.at, o.rpm), &p)?;
+            files.push(p.display().to_string());
+        }
+    }
+    let v = serde_json::json!({
+        "model": solved.model.name, "hit_at": o.at, "rpm": o.rpm, "pulse_width_s": width, "dt_s": h,
+        "record_s": o.duration_s, "exponential_window_tau_s": o.exp_tau_s,
+        "peaks": peaks, "runs": runs, "files": files,
+        "units": "SI: force N, FRF m/N, frequency Hz",
+    });
+    let p = out.join("hammer.json");
+    crate::atomic_write::write_atomic(&p, serde_json::to_string_pretty(&v)?.as_bytes()).map_err(|e| anyhow::anyhow!("cannot write '{}': {e}", p.display()))?;
+    Ok((peaks, v))
 }

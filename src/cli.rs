@@ -275,6 +275,32 @@ pub enum Command {
         #[command(flatten)]
         sys: SystemArgs,
     },
+    /// Static virtual experiment: a force ramped at a sensor point (along its direction) with
+    /// attachments held to ground, on the nonlinear model at rest: static.json, static.png.
+    Static {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Sensor whose point and direction take the force.
+        #[arg(long)]
+        at: String,
+        /// Largest force (N).
+        #[arg(long)]
+        force: f64,
+        /// Load steps.
+        #[arg(long, default_value_t = 40)]
+        steps: usize,
+        /// Attachments held to ground ("part.interface" or rigid body), comma separated.
+        #[arg(long, value_delimiter = ',')]
+        hold: Vec<String>,
+        /// Further connectors to evaluate nonlinearly (comma separated).
+        #[arg(long, value_delimiter = ',')]
+        nonlinear_connectors: Vec<String>,
+        /// Output directory.
+        #[arg(long, default_value = "static")]
+        out: PathBuf,
+        #[command(flatten)]
+        sys: SystemArgs,
+    },
     /// Parameter study on a system file: variants in parallel, resumable results, CSV, plots.
     Study {
         /// Study file (.toml).
@@ -455,6 +481,17 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
                 }
             }
             println!("  wrote {}", out.join("hammer.json").display());
+            Ok(())
+        }
+        Command::Static { system, at, force, steps, hold, nonlinear_connectors, out, sys } => {
+            let mut solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
+            let o = crate::system::nonlinear_static::StaticOptions { at, force_n: force, steps, hold, nonlinear_connectors, plots: true };
+            let c = crate::system::nonlinear_static::run_static(&mut solved, &o, &out)?;
+            let n = c.force_n.len() - 1;
+            println!("  {} at {} N: deflection {:.4e} m; tangent stiffness first {:.4e} N/m, last {:.4e} N/m; {} Newton iterations", c.sensor, c.force_n[n], c.deflection_m[n], c.stiffness_n_per_m.first().copied().unwrap_or(f64::NAN), c.stiffness_n_per_m.last().copied().unwrap_or(f64::NAN), c.iterations.iter().sum::<usize>());
+            for f in &c.files {
+                println!("  wrote {f}");
+            }
             Ok(())
         }
         Command::Modal { mesh, modes, fmax, material, c3d20r_mass, json, vtu, png } => {

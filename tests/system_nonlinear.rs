@@ -256,3 +256,23 @@ fn hammer_frf_by_time_integration_equals_the_linear_frf_and_shifts_with_clearanc
     eprintln!("clearance: H1 peak at {:.2} Hz (30 N), {:.2} Hz (3000 N)", f[0], f[1]);
     assert!(f[0] < 0.9 * f[1], "the peak must rise with the force through the play: {f:?}");
 }
+
+#[test]
+fn static_load_deflection_through_the_bearing_clearance() {
+    use rotorcms::system::nonlinear_static::{run_static, StaticOptions};
+    let dir = std::env::temp_dir().join(format!("rotorcms_test_static_{}", std::process::id()));
+    let o = StaticOptions { at: "disk_x".into(), force_n: 500.0, steps: 40, hold: vec![], nonlinear_connectors: vec![], plots: true };
+    let lin = run_static(&mut load("jeffcott_bearing.toml"), &o, &dir).unwrap();
+    let gap = run_static(&mut load("jeffcott_clearance.toml"), &o, &dir).unwrap();
+    assert!(dir.join("static.png").exists() && dir.join("static.json").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+    // Table slope 1e6 N/m plus the soft spring 1e3 N/m across the play: u = F / 1.001e6 without
+    // play; with 40 um play the same line shifted by 40 um * 1e6 / 1.001e6 once it is closed.
+    let (ul, ug) = (*lin.deflection_m.last().unwrap(), *gap.deflection_m.last().unwrap());
+    let k = 1.001e6;
+    eprintln!("500 N: {ul:.5e} m without play (analytic {:.5e}), {ug:.5e} m with 40 um play (shift {:.3} um); stiffness first/last {:.3e}/{:.3e} N/m", 500.0 / k, (ug - ul) * 1e6, gap.stiffness_n_per_m[0], gap.stiffness_n_per_m.last().unwrap());
+    assert!((ul * k / 500.0 - 1.0).abs() < 1e-6, "linear bearing: {ul}");
+    assert!(((ug - ul) / (40e-6 * 1e6 / k) - 1.0).abs() < 1e-3, "shift by the play: {}", ug - ul);
+    // Soft at first (the play), then the bearing's stiffness.
+    assert!(gap.stiffness_n_per_m[0] < 0.5e6 && (gap.stiffness_n_per_m.last().unwrap() / k - 1.0).abs() < 1e-3);
+}

@@ -6,6 +6,7 @@ pub mod commands;
 pub mod linear;
 pub mod model;
 pub mod nonlinear;
+pub mod nonlinear_static;
 pub mod pictures;
 pub mod runup;
 pub mod spec;

@@ -53,6 +53,9 @@ pub struct NonlinearOptions {
     pub pulse: Option<ForcePulse>,
     /// Output sample interval (s); default the step times floor(1 / (4 f_max h)).
     pub dt_out: Option<f64>,
+    /// Attachments ("part.interface" or a rigid body) held to ground by stiff ties (static
+    /// virtual experiments: the chuck in a vice), with their static modes in the basis.
+    pub holds: Vec<String>,
 }
 
 /// A hammer impact: F(t) = peak sin^2(pi (t - t0) / width) for t0 <= t <= t0 + width, at the
@@ -79,9 +82,13 @@ impl ForcePulse {
 
 impl Default for NonlinearOptions {
     fn default() -> Self {
-        NonlinearOptions { runup: RunupOptions::default(), nonlinear_connectors: Vec::new(), prescribed_speed: false, impulse: None, f_cut_hz: None, pulse: None, dt_out: None }
+        NonlinearOptions { runup: RunupOptions::default(), nonlinear_connectors: Vec::new(), prescribed_speed: false, impulse: None, f_cut_hz: None, pulse: None, dt_out: None, holds: Vec::new() }
     }
 }
+
+/// Penalty stiffness of a hold (N/m) and its rotational counterpart (N m/rad).
+const HOLD_K: f64 = 1.0e10;
+const HOLD_KR: f64 = 1.0e8;
 
 /// A connector evaluated on the motion: its law and relative kinematics on the basis.
 struct NlConnector {
@@ -294,6 +301,29 @@ impl NonlinearProblem {
             }
         }
         let free = drive_p.is_some() && !opts.prescribed_speed;
+        let mut names = std::collections::HashMap::new();
+        for (i, p) in model.parts.iter().enumerate() {
+            names.insert(p.name.clone(), super::model::BodyRef::Part(i));
+        }
+        for (i, r) in model.rigid.iter().enumerate() {
+            names.insert(r.name.clone(), super::model::BodyRef::Rigid(i));
+        }
+        let mut extra = Vec::new();
+        for h in &opts.holds {
+            let b = model.attachment(h, &names, &format!("hold '{h}'"), "attachment")?;
+            let a = Attachment { body: super::model::BodyRef::Ground, dofs: None, node: Vector3::zeros() };
+            extra.push(super::model::ConnectorPlacement {
+                name: format!("hold {h}"),
+                law_name: "tie".into(),
+                law: PlacedLaw::Diagonal { k: [HOLD_K, HOLD_K, HOLD_K, HOLD_KR, HOLD_KR, HOLD_KR], c: [0.0; 6] },
+                a,
+                b,
+                at: b.node,
+                rc: Matrix3::identity(),
+                nonlinear: true,
+            });
+        }
+        nl.extend(extra.iter());
         // Modes at rest up to the cutoff.
         let fmax = model.spec.analysis.f_max_hz;
         let f_cut = opts.f_cut_hz.or(model.spec.nonlinear.f_cut_hz).unwrap_or(2.5 * fmax);
@@ -482,6 +512,11 @@ impl NonlinearProblem {
             prob.lag0 = t_need / (d.k * d.ratio * d.ratio);
         }
         Ok(prob)
+    }
+
+    /// Modal row of sensor `i` of the model (reading = row . z).
+    pub fn sensor_row(&self, model: &SystemModel, i: usize) -> Vec<f64> {
+        super::linear::row_on_basis(&self.basis, &model.sensors[i].row)
     }
 
     /// Modal coordinates.

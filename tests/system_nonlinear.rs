@@ -276,3 +276,29 @@ fn static_load_deflection_through_the_bearing_clearance() {
     // Soft at first (the play), then the bearing's stiffness.
     assert!(gap.stiffness_n_per_m[0] < 0.5e6 && (gap.stiffness_n_per_m.last().unwrap() / k - 1.0).abs() < 1e-3);
 }
+
+#[test]
+fn bad_nonlinear_inputs_name_the_file_and_the_entity() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let f = root.join("tests/data/nonlinear/jeffcott.toml");
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_rotorcms")).args(args).current_dir(std::env::temp_dir()).output().unwrap();
+        (out.status.success(), String::from_utf8_lossy(&out.stderr).to_string())
+    };
+    let fs = f.to_str().unwrap();
+    let out = std::env::temp_dir().join(format!("rotorcms_test_bad_nl_{}", std::process::id()));
+    let os = out.to_str().unwrap();
+    for (args, what) in [
+        (vec!["runup", fs, "--nonlinear", "--nonlinear-connectors", "nosuch", "--out", os], "nosuch"),
+        (vec!["hammer", fs, "--at", "nosuch", "--force", "1", "--out", os], "nosuch"),
+        (vec!["static", fs, "--at", "disk_x", "--force", "1", "--hold", "nobody", "--out", os], "nobody"),
+        (vec!["runup", fs, "--prescribed-speed", "--out", os], "--nonlinear"),
+    ] {
+        let (ok, err) = run(&args);
+        assert!(!ok, "{args:?} must fail");
+        assert!(err.contains(what), "{args:?}: error must name '{what}': {err}");
+        assert!(err.contains("jeffcott.toml") || what == "--nonlinear", "{args:?}: error must name the file: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -37,8 +37,13 @@ fn dft_abs(x: &[f64], y: &[f64], dt: f64, f: f64) -> f64 {
 /// backward whirl), searched within +-3 %, refined by a parabola through the top three points;
 /// None when the largest value sits at the edge of the search band (no peak there).
 fn peak_near(x: &[f64], y: &[f64], dt: f64, f: f64) -> Option<f64> {
+    peak_within(x, y, dt, f, 0.03)
+}
+
+/// [`peak_near`] within +-`band` (relative).
+fn peak_within(x: &[f64], y: &[f64], dt: f64, f: f64, band: f64) -> Option<f64> {
     let n = 600;
-    let grid: Vec<f64> = (0..=n).map(|i| f * (0.97 + 0.06 * i as f64 / n as f64)).collect();
+    let grid: Vec<f64> = (0..=n).map(|i| f * (1.0 - band + 2.0 * band * i as f64 / n as f64)).collect();
     let a: Vec<f64> = grid.iter().map(|&g| dft_abs(x, y, dt, g)).collect();
     let i = (1..n).max_by(|&p, &q| a[p].total_cmp(&a[q])).unwrap();
     if i <= 1 || i >= n - 1 {
@@ -301,4 +306,45 @@ fn bad_nonlinear_inputs_name_the_file_and_the_entity() {
         assert!(!err.contains("panicked"), "{err}");
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn default_model_free_decay_with_static_modes_gives_the_campbell_frequencies() {
+    // The flexible machine, its linear connectors evaluated through the nonlinear path (static
+    // modes in the basis), at a constant 3000 rpm after an impulse at the tip: the spectral
+    // peaks of the tip orbit against the linear Campbell diagram.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let so = SystemOptions { cache_dir: root.join("reductions/cache"), ..Default::default() };
+    let mut s = solve(&root.join("substructures/coring_tool.toml"), &so, &|_: &str| {}).unwrap();
+    let rpm = 3000.0;
+    let camp = linear::campbell(&s.model, &s.basis, &[rpm], None, 400.0).unwrap();
+    let mut o = opts(rpm, rpm, 0.0, 4.0, Some(1.0e-4));
+    o.runup.imbalance = false;
+    o.runup.tumble = false;
+    o.prescribed_speed = true;
+    o.nonlinear_connectors = ["rig_bracket", "motor_bearings", "hand_arm", "clutch_hub", "rubber_joint"].map(String::from).to_vec();
+    o.impulse = Some(("tip_x".into(), 0.01));
+    let r = nonlinear::simulate(&mut s, &o).unwrap();
+    assert!(r.failure.is_none());
+    assert!(r.info["static_modes"].as_u64() == Some(30), "{}", r.info);
+    let name = |n: &str| r.run.sensor_names.iter().position(|x| x == n).unwrap();
+    let (x, y, dt) = (&r.run.sensors[name("tip_x")], &r.run.sensors[name("tip_y")], r.run.dt_out);
+    let fs: Vec<(f64, Whirl)> = camp.modes.iter().map(|m| (m.frequencies_hz[0], m.whirl[0])).collect();
+    let mut checked = Vec::new();
+    for &(f, w) in &fs {
+        // Whirling modes between 20 and 150 Hz, at least 3 % from any other mode that shows at
+        // the same sign of the orbit's spectrum (forward +f, backward -f, mixed both).
+        let clash = |g: f64, v: Whirl| g != f && (g / f - 1.0).abs() < 0.03 && (v == w || v == Whirl::Mixed);
+        if !(20.0..150.0).contains(&f) || w == Whirl::Mixed || fs.iter().any(|&(g, v)| clash(g, v)) {
+            continue;
+        }
+        let sign = if w == Whirl::Forward { 1.0 } else { -1.0 };
+        let Some(fp) = peak_within(x, y, dt, sign * f, 0.015) else { continue };
+        let err = fp.abs() / f - 1.0;
+        eprintln!("default model at {rpm} rpm: Campbell {f:.3} Hz ({w:?}); free decay {:.3} Hz ({:+.3} %)", fp.abs(), 100.0 * err);
+        assert!(err.abs() < 0.005, "{w:?} mode {f} Hz: free decay {fp}");
+        checked.push(f);
+    }
+    eprintln!("{} steps at {:.0} steps/s", r.stats.steps, r.stats.steps_per_second());
+    assert!(checked.len() >= 2, "too few separated whirling modes seen: {fs:?}");
 }

@@ -803,6 +803,9 @@ impl DynamicProblem for NonlinearProblem {
         }
     }
 
+    /// Kinetic energy (modal plus spin, without the small inertial coupling of the rotating
+    /// loads) and the strain energy of the linear part only (the nonlinear connectors' is
+    /// not tracked): a monitor, not a conservation check.
     fn energy(&self, t: f64, q: &[f64], v: &[f64]) -> Option<crate::dynamics::Energy> {
         let m = self.m;
         let kin = 0.5 * v[..m].iter().map(|x| x * x).sum::<f64>() + if self.free { 0.5 * self.j_spin * v[m] * v[m] } else { 0.0 };

@@ -35,7 +35,7 @@ use std::f64::consts::TAU;
 use std::path::Path;
 
 /// Settings of a nonlinear run.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct NonlinearOptions {
     /// Speed profile, step, rho_inf, loads and plots as for the linear run-up.
     pub runup: RunupOptions,
@@ -80,11 +80,6 @@ impl ForcePulse {
     }
 }
 
-impl Default for NonlinearOptions {
-    fn default() -> Self {
-        NonlinearOptions { runup: RunupOptions::default(), nonlinear_connectors: Vec::new(), prescribed_speed: false, impulse: None, f_cut_hz: None, pulse: None, dt_out: None, holds: Vec::new() }
-    }
-}
 
 /// Penalty stiffness of a hold (N/m) and its rotational counterpart (N m/rad).
 const HOLD_K: f64 = 1.0e10;
@@ -1128,7 +1123,7 @@ pub fn run_hammer(solved: &mut Solved, o: &HammerOptions, out: &Path) -> anyhow:
         let win = crate::signal::frf::ImpactWindows { force_width: None, force_pre: 0.0, exp_tau: o.exp_tau_s };
         let mut frfs = Vec::new();
         for (si, y) in r.run.sensors.iter().enumerate() {
-            let frf = crate::signal::frf::frf_impact(&[force.clone()], &[y.clone()], dt, &win)?;
+            let frf = crate::signal::frf::frf_impact(std::slice::from_ref(&force), std::slice::from_ref(y), dt, &win)?;
             let (pf, pm) = frf.peak(2.0, f_max).unwrap_or((f64::NAN, f64::NAN));
             peaks.push(HammerPeak { force_n: f, sensor: r.run.sensor_names[si].clone(), peak_hz: pf, peak_m_per_n: pm });
             frfs.push(frf);

@@ -16,6 +16,8 @@
 //! [[sensor]]    name = "tip_y"; point = "core_bit.tip"; direction = [0, 1, 0]; relative_to = "housing"
 //! [[imbalance]] name = "crown"; body = "core_bit"; at = [..]; mass = 0.001
 //! [[order]]     name = "2x shaft"; rotor = "shaft"; multiple = 2.0
+//! [nonlinear]   drag = [b, c]; f_cut_hz = 1000.0   # runup --nonlinear; connectors opt in
+//!                                                  # with `nonlinear = true`
 //! ```
 //! Positions are metres, rotations are rotation vectors in radians, masses kg, inertias kg m^2.
 

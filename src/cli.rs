@@ -222,6 +222,82 @@ pub enum Command {
         /// Output directory.
         #[arg(long, default_value = "runup")]
         out: PathBuf,
+        /// Nonlinear run-up: connectors marked `nonlinear = true` on their laws, the spin as a
+        /// free DOF driven through the `drive` connector (speed drop), reduced basis of modes
+        /// at rest plus static connector modes.
+        #[arg(long)]
+        nonlinear: bool,
+        /// With --nonlinear: further connectors to evaluate nonlinearly (comma separated).
+        #[arg(long, value_delimiter = ',')]
+        nonlinear_connectors: Vec<String>,
+        /// With --nonlinear: the spin follows the commanded profile even with a drive.
+        #[arg(long)]
+        prescribed_speed: bool,
+        /// Constant-speed hold after the ramp (s).
+        #[arg(long, default_value_t = 0.0)]
+        hold: f64,
+        #[command(flatten)]
+        sys: SystemArgs,
+    },
+    /// Simulated hammer test by nonlinear time integration: a force pulse at a sensor point,
+    /// H1 FRFs of every sensor, one run per force (the FRF of a nonlinear model changes with
+    /// the force): hammer.json, CSVs, hammer_frf_<sensor>.png.
+    Hammer {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Sensor whose point and direction take the hit.
+        #[arg(long)]
+        at: String,
+        /// Peak force(s) of the hit (N), comma separated.
+        #[arg(long, value_delimiter = ',', required = true)]
+        force: Vec<f64>,
+        /// Pulse duration (s), default 0.25 / f_max.
+        #[arg(long)]
+        width: Option<f64>,
+        /// Constant reference speed (rpm).
+        #[arg(long, default_value_t = 0.0)]
+        rpm: f64,
+        /// Record length (s).
+        #[arg(long, default_value_t = 2.0)]
+        duration: f64,
+        /// Time step (s), default 1 / (20 f_max).
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Further connectors to evaluate nonlinearly (comma separated).
+        #[arg(long, value_delimiter = ',')]
+        nonlinear_connectors: Vec<String>,
+        /// Exponential window time constant (s), default a quarter of the record; 0: none.
+        #[arg(long)]
+        exp_tau: Option<f64>,
+        /// Output directory.
+        #[arg(long, default_value = "hammer")]
+        out: PathBuf,
+        #[command(flatten)]
+        sys: SystemArgs,
+    },
+    /// Static virtual experiment: a force ramped at a sensor point (along its direction) with
+    /// attachments held to ground, on the nonlinear model at rest: static.json, static.png.
+    Static {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Sensor whose point and direction take the force.
+        #[arg(long)]
+        at: String,
+        /// Largest force (N).
+        #[arg(long)]
+        force: f64,
+        /// Load steps.
+        #[arg(long, default_value_t = 40)]
+        steps: usize,
+        /// Attachments held to ground ("part.interface" or rigid body), comma separated.
+        #[arg(long, value_delimiter = ',')]
+        hold: Vec<String>,
+        /// Further connectors to evaluate nonlinearly (comma separated).
+        #[arg(long, value_delimiter = ',')]
+        nonlinear_connectors: Vec<String>,
+        /// Output directory.
+        #[arg(long, default_value = "static")]
+        out: PathBuf,
         #[command(flatten)]
         sys: SystemArgs,
     },
@@ -371,11 +447,51 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         Command::Frf { system, input, output, kind, fmax, points, rpm, compare_without, sys, json, png } => {
             crate::system::commands::frf_command(&system, &sys.options(), &input, &output, &kind, fmax, points, rpm, &compare_without, json.as_deref(), png.as_deref())
         }
-        Command::Runup { system, from, to, duration, dt, out, sys } => {
-            let solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
-            let opts = crate::system::runup::RunupOptions { from_rpm: from, to_rpm: to, duration_s: duration, dt, ..Default::default() };
+        Command::Runup { system, from, to, duration, dt, out, nonlinear, nonlinear_connectors, prescribed_speed, hold, sys } => {
+            let mut solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
+            let opts = crate::system::runup::RunupOptions { from_rpm: from, to_rpm: to, duration_s: duration, hold_s: hold, dt, ..Default::default() };
+            if nonlinear {
+                let nopts = crate::system::nonlinear::NonlinearOptions { runup: opts, nonlinear_connectors, prescribed_speed, ..Default::default() };
+                let (s, r) = crate::system::nonlinear::run_nonlinear_runup(&mut solved, &nopts, &out)?;
+                println!("{}", crate::system::nonlinear::format_summary(&s, &r));
+                return Ok(());
+            }
+            if !nonlinear_connectors.is_empty() || prescribed_speed {
+                return Err(crate::error::InputError::Entity("--nonlinear-connectors and --prescribed-speed need --nonlinear".into()).into());
+            }
             let s = crate::system::runup::run_runup(&solved, &opts, &out)?;
             println!("{}", crate::system::runup::format_summary(&s));
+            Ok(())
+        }
+        Command::Hammer { system, at, force, width, rpm, duration, dt, nonlinear_connectors, exp_tau, out, sys } => {
+            let exp_tau_s = match exp_tau {
+                None => Some(0.25 * duration),
+                Some(t) if t > 0.0 => Some(t),
+                Some(_) => None,
+            };
+            let mut solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
+            let o = crate::system::nonlinear::HammerOptions { at, forces_n: force, width_s: width, rpm, duration_s: duration, dt, nonlinear_connectors, exp_tau_s, plots: true };
+            let (peaks, v) = crate::system::nonlinear::run_hammer(&mut solved, &o, &out)?;
+            for p in &peaks {
+                println!("  hit {:>8.1} N  {:<12} largest |H1| {:.3e} m/N at {:.2} Hz", p.force_n, p.sensor, p.peak_m_per_n, p.peak_hz);
+            }
+            if let Some(files) = v["files"].as_array() {
+                for f in files {
+                    println!("  wrote {}", f.as_str().unwrap_or(""));
+                }
+            }
+            println!("  wrote {}", out.join("hammer.json").display());
+            Ok(())
+        }
+        Command::Static { system, at, force, steps, hold, nonlinear_connectors, out, sys } => {
+            let mut solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
+            let o = crate::system::nonlinear_static::StaticOptions { at, force_n: force, steps, hold, nonlinear_connectors, plots: true };
+            let c = crate::system::nonlinear_static::run_static(&mut solved, &o, &out)?;
+            let n = c.force_n.len() - 1;
+            println!("  {} at {} N: deflection {:.4e} m; tangent stiffness first {:.4e} N/m, last {:.4e} N/m; {} Newton iterations", c.sensor, c.force_n[n], c.deflection_m[n], c.stiffness_n_per_m.first().copied().unwrap_or(f64::NAN), c.stiffness_n_per_m.last().copied().unwrap_or(f64::NAN), c.iterations.iter().sum::<usize>());
+            for f in &c.files {
+                println!("  wrote {f}");
+            }
             Ok(())
         }
         Command::Modal { mesh, modes, fmax, material, c3d20r_mass, json, vtu, png } => {

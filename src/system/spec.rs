@@ -16,6 +16,8 @@
 //! [[sensor]]    name = "tip_y"; point = "core_bit.tip"; direction = [0, 1, 0]; relative_to = "housing"
 //! [[imbalance]] name = "crown"; body = "core_bit"; at = [..]; mass = 0.001
 //! [[order]]     name = "2x shaft"; rotor = "shaft"; multiple = 2.0
+//! [nonlinear]   drag = [b, c]; f_cut_hz = 1000.0   # runup --nonlinear; connectors opt in
+//!                                                  # with `nonlinear = true`
 //! ```
 //! Positions are metres, rotations are rotation vectors in radians, masses kg, inertias kg m^2.
 
@@ -59,6 +61,32 @@ pub struct SystemFile {
     /// Extra excitation orders.
     #[serde(default, rename = "order")]
     pub orders: Vec<OrderSpec>,
+    /// Settings of the nonlinear time integration (`runup --nonlinear`).
+    #[serde(default)]
+    pub nonlinear: NonlinearSpec,
+}
+
+/// Settings of the nonlinear run-up ([`crate::system::nonlinear`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NonlinearSpec {
+    /// Drag torque on the reference rotor, T = b Omega + c tanh(Omega / omega_reg):
+    /// [b (N m s/rad), c (N m)] (dissertation eqs. 5.6-5.8, fitted from a run-down).
+    #[serde(default)]
+    pub drag: [f64; 2],
+    /// Regularization speed of the Coulomb part of the drag (rad/s).
+    #[serde(default = "one")]
+    pub drag_omega_reg: f64,
+    /// Modes at rest kept in the reduced basis: those up to this frequency (Hz); default
+    /// 2.5 x `analysis.f_max_hz`.
+    #[serde(default)]
+    pub f_cut_hz: Option<f64>,
+}
+
+impl Default for NonlinearSpec {
+    fn default() -> Self {
+        NonlinearSpec { drag: [0.0, 0.0], drag_omega_reg: 1.0, f_cut_hz: None }
+    }
 }
 
 /// Operating range.
@@ -280,6 +308,10 @@ pub struct ConnectorCommon {
     /// For `surface_tie`: further node interfaces of b's part joined with `b`.
     #[serde(default)]
     pub b_more: Vec<String>,
+    /// Evaluate the law nonlinearly (on its attachment kinematics, with its tangent) in
+    /// `runup --nonlinear`; linear analyses always use the linearization.
+    #[serde(default)]
+    pub nonlinear: bool,
 }
 
 /// Laws defined at system level (linear ones); the nonlinear laws come from

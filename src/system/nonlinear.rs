@@ -977,7 +977,7 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
         "refactorizations": res.stats.refactorizations,
         "step_cuts": res.stats.step_cuts,
     });
-    let run = RunupResult { dt_out, rpm_ref: rpm, theta_ref: angle, sensor_names: model.sensors.iter().map(|x| x.name.clone()).collect(), sensors, z_end: res.state.q[..m].to_vec(), summary };
+    let run = RunupResult { dt_out, rpm_ref: rpm, theta_ref: angle, sensor_names: model.sensors.iter().map(|x| x.name.clone()).collect(), sensors, z_end: res.state.q[..m].to_vec(), summary, nonlinear: true };
     Ok(NonlinearResult { run, rpm_command, speed_drop, failure, stats: res.stats.clone(), info })
 }
 

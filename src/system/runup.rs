@@ -186,6 +186,8 @@ pub struct RunupResult {
     pub z_end: Vec<f64>,
     /// Summary.
     pub summary: RunupSummary,
+    /// True when the speeds are the simulated ones (free spin), not the commanded profile.
+    pub nonlinear: bool,
 }
 
 
@@ -505,7 +507,7 @@ pub fn simulate(s: &Solved, opts: &RunupOptions) -> anyhow::Result<RunupResult> 
         files: Vec::new(),
         units: "SI: time s, speed 1/min, angle rad, sensor readings m".into(),
     };
-    Ok(RunupResult { dt_out, rpm_ref, theta_ref, sensor_names: model.sensors.iter().map(|x| x.name.clone()).collect(), sensors, z_end: last_z, summary })
+    Ok(RunupResult { dt_out, rpm_ref, theta_ref, sensor_names: model.sensors.iter().map(|x| x.name.clone()).collect(), sensors, z_end: last_z, summary, nonlinear: false })
 }
 
 /// Orders of the model per reference revolution, with labels.
@@ -679,7 +681,7 @@ pub fn write_outputs(solved: &Solved, opts: &RunupOptions, res: &RunupResult, ou
                     // Legend: orders to 3 decimals (the ratios carry the tilt's cos phi).
                     let mut shown = t.clone();
                     shown.orders.iter_mut().for_each(|k| *k = (*k * 1000.0).round() / 1000.0);
-                    crate::plot::signal_plots::plot_orders(&shown, &[], true, "m", &format!("{}: orders of {name} (linear run-up)", model.name), &p)?;
+                    crate::plot::signal_plots::plot_orders(&shown, &[], true, "m", &format!("{}: orders of {name} ({} run-up)", model.name, if res.nonlinear { "nonlinear" } else { "linear" }), &p)?;
                     summary.files.push(p.display().to_string());
                 }
             }
@@ -698,7 +700,7 @@ pub fn write_outputs(solved: &Solved, opts: &RunupOptions, res: &RunupResult, ou
         let series: Vec<(String, Vec<f64>)> = rotors.iter().map(|&r| (model.frames[r].name.clone(), res.rpm_ref.iter().map(|x| x * model.rotor_speed(r, 1.0)).collect())).collect();
         let refs: Vec<(&str, &[f64], &[f64])> = series.iter().map(|(a, b)| (a.as_str(), &time[..], &b[..])).collect();
         let p = out.join("rpm.png");
-        crate::plot::signal_plots::plot_rpm(&refs, &format!("{}: commanded rotor speeds", model.name), &p)?;
+        crate::plot::signal_plots::plot_rpm(&refs, &format!("{}: {} rotor speeds", model.name, if res.nonlinear { "simulated" } else { "commanded" }), &p)?;
         summary.files.push(p.display().to_string());
         if let Some((ix, iy)) = orbit_pair(model) {
             // At the 1x-reference peak of the y sensor (the first resonance), else at the end.

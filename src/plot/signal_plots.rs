@@ -284,7 +284,7 @@ pub fn plot_orbit(orbit: &Orbit, unit: &str, title: &str, path: &Path) -> anyhow
             .draw()?;
         let light = RGBColor(150, 170, 210);
         ch.draw_series(LineSeries::new(raw, light.stroke_width(1)))?
-            .label("measured (mean removed)")
+            .label("signal (mean removed)")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], light.stroke_width(2)));
         let red = RGBColor(200, 30, 30);
         let lbl = format!(

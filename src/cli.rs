@@ -225,16 +225,58 @@ pub enum Command {
         #[command(flatten)]
         sys: SystemArgs,
     },
-    /// Parameter study on a system file: variants in parallel, resumable results, CSV, plots.
+    /// Parameter study on a system file: variants in parallel, resumable results, CSV, plots;
+    /// on a Slurm cluster with --slurm (job scripts), --shard I/N (one shard) and --merge DIR.
     Study {
-        /// Study file (.toml).
-        study: PathBuf,
+        /// Study file (.toml); with --merge it is read from DIR/study.json when omitted.
+        study: Option<PathBuf>,
         /// Results folder (default plots/study_<name>).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Variants solved at the same time (default: all cores).
+        /// Variants solved at the same time (default: all cores; with --slurm: CPUs per task).
         #[arg(long)]
         threads: Option<usize>,
+        /// Cache directory of superelements.
+        #[arg(long, default_value = "reductions/cache")]
+        cache: PathBuf,
+        /// Run one shard I/N of the design (1 <= I <= N) into OUT/shards/I_of_N/.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Write Slurm job scripts into OUT/slurm/ (cache job, shard array, merge job).
+        #[arg(long)]
+        slurm: bool,
+        /// Number of array tasks for --slurm (default min(variants, 16)).
+        #[arg(long)]
+        shards: Option<usize>,
+        /// Slurm partition for --slurm.
+        #[arg(long)]
+        partition: Option<String>,
+        /// Slurm time limit per task for --slurm, e.g. 01:00:00.
+        #[arg(long)]
+        time: Option<String>,
+        /// With --slurm: submit the jobs (sbatch) right away.
+        #[arg(long)]
+        submit: bool,
+        /// Merge the shard results of this results folder into results.csv/jsonl.
+        #[arg(long)]
+        merge: Option<PathBuf>,
+        /// Only build every superelement the design needs (the Slurm cache job).
+        #[arg(long)]
+        warm_cache: bool,
+    },
+    /// Report of a system (and optionally a study): PNG pages and an index.html.
+    Report {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Study file whose plots are added (run, or resumed, into OUT/study/).
+        #[arg(long)]
+        study: Option<PathBuf>,
+        /// Measured FRFs (UFF dataset 58) to identify and compare with the model's modes.
+        #[arg(long)]
+        measured: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
         /// Cache directory of superelements.
         #[arg(long, default_value = "reductions/cache")]
         cache: PathBuf,
@@ -361,7 +403,21 @@ fn name_file(path: &Path) -> impl Fn(anyhow::Error) -> anyhow::Error + '_ {
 
 fn dispatch(cmd: Command) -> anyhow::Result<()> {
     match cmd {
-        Command::Study { study, out, threads, cache } => crate::study::study_command(&study, out.as_deref(), threads, &cache).map(|_| ()),
+        Command::Study { study, out, threads, cache, shard, slurm, shards, partition, time, submit, merge, warm_cache } => crate::study::study_main(&crate::study::StudyArgs {
+            study,
+            out,
+            threads,
+            cache,
+            shard,
+            slurm,
+            submit,
+            slurm_options: crate::study::cluster::SlurmOptions { shards, partition, time, cpus_per_task: 1 },
+            merge,
+            warm_cache,
+        }),
+        Command::Report { system, study, measured, out, cache } => {
+            crate::report::report_command(&crate::report::ReportOptions { system, study, measured, out, cache }).map(|_| ())
+        }
         Command::Modes { system, sys, json, png } => {
             crate::system::commands::modes_command(&system, &sys.options(), json.as_deref(), png.as_deref()).map(|_| ())
         }

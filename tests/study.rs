@@ -35,7 +35,7 @@ fn load(body: &str) -> anyhow::Result<Study> {
 }
 
 fn opts(dir: &Path, threads: usize) -> StudyOptions {
-    StudyOptions { out_dir: dir.to_path_buf(), threads, cache_dir: cache(), progress: false, plots: true }
+    StudyOptions { out_dir: dir.to_path_buf(), threads, cache_dir: cache(), progress: false, plots: true, shard: None }
 }
 
 const FACTORIAL: &str = r#"

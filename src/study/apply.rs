@@ -2,6 +2,12 @@
 //! the named tables (`connector`, `part`, `rigid_body`, `frame`, `imbalance`, `sensor`,
 //! `order`), `SECTION.FIELD[i]` for plain tables (`operating`, `analysis`).
 //!
+//! `part.NAME.mesh.KEY....FIELD[i]` edits the part's mesh definition instead (the TOML that
+//! the part's recipe generates its mesh from, keys below its `[part]` table, e.g.
+//! `part.core_bit.mesh.tube.length`): the edited definition and recipe are written
+//! content-addressed under the superelement cache (`study_parts/`), so each distinct
+//! geometry is reduced once and then read from the cache like any other part.
+//!
 //! Editing the tree (rather than the resolved model) keeps every check of the system file
 //! in force for each variant, and the serialized text is loaded with the original path so
 //! relative recipe paths still resolve.
@@ -20,6 +26,11 @@ pub struct FieldPath {
     pub field: String,
     /// Array index.
     pub index: Option<usize>,
+    /// For mesh parameters: the table path below `[part]` of the part definition (empty for
+    /// edits of the system file).
+    pub mesh: Vec<String>,
+    /// This is a mesh parameter (`part.NAME.mesh....`).
+    pub is_mesh: bool,
 }
 
 const NAMED: &[&str] = &["connector", "part", "rigid_body", "frame", "imbalance", "sensor", "order"];
@@ -28,7 +39,18 @@ const PLAIN: &[&str] = &["operating", "analysis"];
 /// Parse `connector.hand_arm.stiffness[1]` and the like.
 pub fn parse_path(p: &str) -> Result<FieldPath, String> {
     let segs: Vec<&str> = p.split('.').collect();
+    let mut mesh = Vec::new();
+    let mut is_mesh = false;
     let (section, entry, last) = match segs.as_slice() {
+        ["part", n, "mesh", rest @ ..] => {
+            let Some((f, tables)) = rest.split_last() else { return Err("expected part.NAME.mesh.KEY (a key of the part definition below [part])".into()) };
+            if tables.iter().chain(std::iter::once(f)).any(|s| s.is_empty()) {
+                return Err("empty key in the mesh path".into());
+            }
+            mesh = tables.iter().map(|s| s.to_string()).collect();
+            is_mesh = true;
+            ("part".to_string(), Some(n.to_string()), *f)
+        }
         [s, n, f] if NAMED.contains(s) => (s.to_string(), Some(n.to_string()), *f),
         [s, f] if PLAIN.contains(s) => (s.to_string(), None, *f),
         [s, ..] if NAMED.contains(s) => return Err(format!("expected {s}.NAME.FIELD")),
@@ -43,10 +65,16 @@ pub fn parse_path(p: &str) -> Result<FieldPath, String> {
             (f.to_string(), Some(i))
         }
     };
+    if is_mesh {
+        if field.is_empty() || ["kind", "name", "units", "material"].contains(&field.as_str()) {
+            return Err(format!("mesh field '{field}' cannot be varied (only numbers and number arrays)"));
+        }
+        return Ok(FieldPath { section, entry, field, index, mesh, is_mesh });
+    }
     if field.is_empty() || ["name", "law", "a", "b", "recipe", "parent", "frame", "body", "point", "rotor", "reference", "variant", "relative_to"].contains(&field.as_str()) {
         return Err(format!("field '{field}' cannot be varied (only numbers and number arrays)"));
     }
-    Ok(FieldPath { section, entry, field, index })
+    Ok(FieldPath { section, entry, field, index, mesh, is_mesh })
 }
 
 fn to_toml(x: f64, like: Option<&toml::Value>) -> toml::Value {
@@ -86,6 +114,11 @@ pub fn apply(root: &mut toml::Table, fp: &FieldPath, value: &ParamValue, scale: 
             }
         }
     };
+    set_field(table, fp, value, scale)
+}
+
+/// Set (or scale) `fp.field[fp.index]` in `table`.
+fn set_field(table: &mut toml::Table, fp: &FieldPath, value: &ParamValue, scale: bool) -> Result<(), String> {
     let f = &fp.field;
     match (fp.index, value) {
         (Some(i), ParamValue::Num(x)) => {
@@ -142,12 +175,108 @@ pub fn apply(root: &mut toml::Table, fp: &FieldPath, value: &ParamValue, scale: 
     Ok(())
 }
 
+/// Apply a mesh parameter to a part definition tree (keys below `[part]`).
+pub fn apply_mesh(def: &mut toml::Table, fp: &FieldPath, value: &ParamValue, scale: bool) -> Result<(), String> {
+    let mut t = match def.get_mut("part") {
+        Some(toml::Value::Table(t)) => t,
+        _ => return Err("the part definition has no [part] table".into()),
+    };
+    let mut at = String::from("part");
+    for k in &fp.mesh {
+        at += &format!(".{k}");
+        t = match t.get_mut(k) {
+            Some(toml::Value::Table(x)) => x,
+            Some(_) => return Err(format!("'{at}' is not a table")),
+            None => return Err(format!("the part definition has no [{at}]")),
+        };
+    }
+    if t.get(&fp.field).is_none() {
+        // Unlike system fields, mesh keys have no schema check downstream: a typo must fail.
+        let keys: Vec<&str> = t.keys().map(String::as_str).collect();
+        return Err(format!("[{at}] has no key '{}' (it has {keys:?})", fp.field));
+    }
+    set_field(t, fp, value, scale)
+}
+
+/// The parts of a design with mesh parameters: per part name, its recipe tree (with `part`
+/// resolved to an absolute path) and its definition tree.
+#[derive(Debug, Clone)]
+pub struct MeshBase {
+    /// Part name in the system file.
+    pub part: String,
+    /// Recipe file (as given, resolved against the system file's folder).
+    pub recipe_path: std::path::PathBuf,
+    /// The recipe tree.
+    pub recipe: toml::Table,
+    /// The part definition tree.
+    pub def: toml::Table,
+}
+
+/// Read the recipe and part definition of part `name` of the system tree `base`.
+pub fn read_mesh_base(base: &toml::Table, system_dir: &std::path::Path, name: &str) -> Result<MeshBase, String> {
+    let parts = base.get("part").and_then(|v| v.as_array()).ok_or_else(|| format!("no part '{name}' (the system file has no [[part]])"))?;
+    let names: Vec<&str> = parts.iter().filter_map(|v| v.get("name").and_then(|n| n.as_str())).collect();
+    let entry = parts.iter().find(|v| v.get("name").and_then(|n| n.as_str()) == Some(name)).ok_or_else(|| format!("no part '{name}' (the file has {names:?})"))?;
+    let rel = entry.get("recipe").and_then(|v| v.as_str()).ok_or_else(|| format!("part '{name}' has no recipe"))?;
+    let recipe_path = system_dir.join(rel);
+    let rtext = std::fs::read_to_string(&recipe_path).map_err(|e| format!("part '{name}': recipe {}: {e}", recipe_path.display()))?;
+    let mut recipe: toml::Table = toml::from_str(&rtext).map_err(|e| format!("recipe {}: {}", recipe_path.display(), e.message()))?;
+    let prel = recipe.get("part").and_then(|v| v.as_str()).ok_or_else(|| format!("recipe {}: no 'part' file (a mesh parameter needs a generated part)", recipe_path.display()))?;
+    let def_path = recipe_path.parent().unwrap_or(std::path::Path::new(".")).join(prel);
+    if def_path.extension().and_then(|e| e.to_str()) != Some("toml") {
+        return Err(format!("recipe {}: part '{}' is not a part definition (.toml): its mesh cannot be varied", recipe_path.display(), def_path.display()));
+    }
+    let dtext = std::fs::read_to_string(&def_path).map_err(|e| format!("part definition {}: {e}", def_path.display()))?;
+    let def: toml::Table = toml::from_str(&dtext).map_err(|e| format!("part definition {}: {}", def_path.display(), e.message()))?;
+    let abs = std::fs::canonicalize(&def_path).unwrap_or(def_path);
+    recipe.insert("part".into(), toml::Value::String(abs.display().to_string()));
+    Ok(MeshBase { part: name.to_string(), recipe_path, recipe, def })
+}
+
 /// The system text of one variant: every parameter applied to `base`, with errors naming the
-/// parameter (1-based) and its path.
-pub fn variant_text(base: &toml::Table, paths: &[(String, FieldPath, bool)], values: &[ParamValue]) -> anyhow::Result<String> {
+/// parameter (1-based) and its path. Mesh parameters are applied to the part definitions in
+/// `meshes`; the edited definitions are written under `parts_dir` (content-addressed, only
+/// when `parts_dir` is given; without it the text keeps the original recipe: a check).
+pub fn variant_text(base: &toml::Table, paths: &[(String, FieldPath, bool)], values: &[ParamValue], meshes: &[MeshBase], parts_dir: Option<&std::path::Path>) -> anyhow::Result<String> {
     let mut t = base.clone();
+    let mut defs: Vec<Option<toml::Table>> = vec![None; meshes.len()];
     for (k, ((p, fp, scale), v)) in paths.iter().zip(values).enumerate() {
-        apply(&mut t, fp, v, *scale).map_err(|m| InputError::Entity(format!("parameter {}: path '{p}': {m}", k + 1)))?;
+        let who = |m: String| InputError::Entity(format!("parameter {}: path '{p}': {m}", k + 1));
+        if fp.is_mesh {
+            let name = fp.entry.as_deref().unwrap_or("");
+            let i = meshes.iter().position(|m| m.part == name).ok_or_else(|| who(format!("no part '{name}'")))?;
+            let d = defs[i].get_or_insert_with(|| meshes[i].def.clone());
+            apply_mesh(d, fp, v, *scale).map_err(who)?;
+        } else {
+            apply(&mut t, fp, v, *scale).map_err(who)?;
+        }
+    }
+    if let Some(dir) = parts_dir {
+        for (m, d) in meshes.iter().zip(&defs) {
+            let Some(d) = d else { continue };
+            let dtext = toml::to_string(d)?;
+            let key = crate::reduction::cache::key_hex(blake3::hash(dtext.as_bytes()).as_bytes());
+            let folder = dir.join(format!("{}-{}", m.part, &key[..16]));
+            let def_file = folder.join("part.toml");
+            let mut recipe = m.recipe.clone();
+            recipe.insert("part".into(), toml::Value::String(def_file.display().to_string()));
+            let rtext = toml::to_string(&recipe)?;
+            let recipe_file = folder.join("recipe.toml");
+            if !(recipe_file.exists() && std::fs::read_to_string(&recipe_file).ok().as_deref() == Some(rtext.as_str())) {
+                std::fs::create_dir_all(&folder).map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", folder.display()))?;
+                crate::atomic_write::write_atomic(&def_file, dtext.as_bytes())?;
+                crate::atomic_write::write_atomic(&recipe_file, rtext.as_bytes())?;
+            }
+            if let Some(arr) = t.get_mut("part").and_then(|v| v.as_array_mut()) {
+                for e in arr.iter_mut() {
+                    if e.get("name").and_then(|n| n.as_str()) == Some(m.part.as_str()) {
+                        if let Some(tab) = e.as_table_mut() {
+                            tab.insert("recipe".into(), toml::Value::String(recipe_file.display().to_string()));
+                        }
+                    }
+                }
+            }
+        }
     }
     Ok(toml::to_string(&t)?)
 }

@@ -155,3 +155,159 @@ pub fn plot_study(study: &Study, results: &[VariantResult], speed_range_rpm: Opt
     }
     Ok(written)
 }
+
+/// Tornado bars of one output: per parameter, the main-effect means at its lowest and its
+/// highest value, relative to the mean over all variants; sorted by the swing, largest on top.
+pub fn tornado_bars(x: &[Vec<f64>], y: &[f64]) -> Vec<(usize, f64, f64)> {
+    let fin: Vec<f64> = y.iter().copied().filter(|v| v.is_finite()).collect();
+    if fin.is_empty() {
+        return Vec::new();
+    }
+    let mean = fin.iter().sum::<f64>() / fin.len() as f64;
+    let mut bars: Vec<(usize, f64, f64)> = x
+        .iter()
+        .enumerate()
+        .filter_map(|(k, xk)| {
+            let me = main_effect(xk, y);
+            let (lo, hi) = (me.first()?, me.last()?);
+            Some((k, lo.1 - mean, hi.1 - mean))
+        })
+        .collect();
+    bars.sort_by(|a, b| (b.2 - b.1).abs().total_cmp(&(a.2 - a.1).abs()).then(a.0.cmp(&b.0)));
+    bars
+}
+
+/// `tornado.png`: one panel per output; per parameter a bar from the mean output at the
+/// parameter's lowest value (light) to that at its highest (dark), relative to the mean over
+/// all variants (the vertical line).
+pub fn plot_tornado(study: &Study, results: &[VariantResult], path: &Path) -> anyhow::Result<()> {
+    let np = study.parameters.len();
+    let no = study.outputs.len();
+    let xs: Vec<Vec<f64>> = (0..np).map(|k| results.iter().map(|r| r.values[k].axis_value()).collect()).collect();
+    let cols = if no > 1 { 2 } else { 1 };
+    let rows = no.div_ceil(cols);
+    let (cw, ch) = (640u32, 90 + 46 * np as u32);
+    render_png(path, (cw * cols as u32, ch * rows as u32 + 60), |root| {
+        let (head, body) = root.split_vertically(60);
+        head.titled(&format!("sensitivity (tornado): output at the lowest (light) and highest (dark) value of each parameter, {} variants", results.len()), (FONT, 20))?;
+        let cells = body.split_evenly((rows, cols));
+        for j in 0..no {
+            let o = &study.outputs[j];
+            let y: Vec<f64> = results.iter().map(|r| r.outputs[j]).collect();
+            let bars = tornado_bars(&xs, &y);
+            let fin: Vec<f64> = y.iter().copied().filter(|v| v.is_finite()).collect();
+            let mean = if fin.is_empty() { 0.0 } else { fin.iter().sum::<f64>() / fin.len() as f64 };
+            let span = bars.iter().flat_map(|b| [b.1.abs(), b.2.abs()]).fold(0.0, f64::max);
+            let span = if span > 0.0 { span * 1.15 } else { mean.abs().max(1.0) * 1e-3 };
+            let area = &cells[j];
+            let n = np.max(1) as f64;
+            let mut c = ChartBuilder::on(area)
+                .margin(10)
+                .caption(format!("{} [{}], mean {}", o.name, o.kind.unit(), tick(mean)), (FONT, 16))
+                .x_label_area_size(36)
+                .y_label_area_size(200)
+                .build_cartesian_2d(-span..span, 0.0..n)?;
+            let names: Vec<String> = bars.iter().map(|b| label(study, b.0, false)).collect();
+            c.configure_mesh()
+                .disable_y_mesh()
+                .light_line_style(RGBColor(238, 238, 238))
+                .x_desc(format!("change from the mean [{}]", o.kind.unit()))
+                .x_labels(5)
+                .x_label_formatter(&|v| tick(*v))
+                .y_labels(np.max(1) * 2 + 1)
+                .y_label_formatter(&|v| {
+                    let i = (n - *v - 0.5).round();
+                    if (n - *v - 0.5 - i).abs() < 1e-6 && i >= 0.0 { names.get(i as usize).map(|s| short(s, 28)).unwrap_or_default() } else { String::new() }
+                })
+                .label_style((FONT, 12))
+                .axis_desc_style((FONT, 13))
+                .draw()?;
+            for (r, b) in bars.iter().enumerate() {
+                let yc = n - r as f64 - 0.5;
+                c.draw_series(std::iter::once(Rectangle::new([(0.0f64.min(b.1), yc - 0.32), (0.0f64.max(b.1), yc + 0.32)], LIGHT.filled())))?;
+                c.draw_series(std::iter::once(Rectangle::new([(0.0f64.min(b.2), yc - 0.18), (0.0f64.max(b.2), yc + 0.18)], BLUE.filled())))?;
+            }
+            c.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (0.0, n)], BLACK.stroke_width(1))))?;
+        }
+        Ok(())
+    })
+}
+
+fn short(s: &str, n: usize) -> String {
+    if s.chars().count() <= n { s.to_string() } else { format!("...{}", s.chars().rev().take(n - 3).collect::<Vec<_>>().into_iter().rev().collect::<String>()) }
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+/// `campbell_variants.png`: the forward-whirl branches of several variants' Campbell diagrams
+/// in one chart (a colour per variant), the order lines (grey), the operating range (band)
+/// and each variant's forward critical speeds (rings).
+pub fn plot_campbell_overlay(curves: &[(String, crate::system::linear::Campbell)], title: &str, path: &Path) -> anyhow::Result<()> {
+    use crate::system::linear::Whirl;
+    let Some((_, first)) = curves.first() else { return Ok(()) };
+    let smax = curves.iter().flat_map(|c| c.1.speeds_rpm.iter().copied()).fold(0.0, f64::max).max(1.0);
+    let fmax = curves.iter().flat_map(|c| c.1.modes.iter().flat_map(|m| m.frequencies_hz.iter().copied())).filter(|f| f.is_finite()).fold(0.0, f64::max).max(1.0);
+    render_png(path, (1300, 820), |root| {
+        let mut c = ChartBuilder::on(&root)
+            .margin(16)
+            .caption(title, (FONT, 24))
+            .x_label_area_size(46)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..smax, 0.0..fmax * 1.02)?;
+        c.configure_mesh()
+            .light_line_style(RGBColor(238, 238, 238))
+            .x_desc(format!("speed of {} [rpm]", first.reference))
+            .y_desc("frequency [Hz]")
+            .label_style((FONT, 14))
+            .axis_desc_style((FONT, 16))
+            .draw()?;
+        let [a, b] = first.speed_range_rpm;
+        c.draw_series(std::iter::once(Rectangle::new([(a, 0.0), (b.min(smax), fmax * 1.02)], BAND.filled())))?;
+        for (l, hz_per_rpm) in &first.orders {
+            let end = (smax, hz_per_rpm * smax);
+            let end = if end.1 > fmax { (fmax / hz_per_rpm, fmax) } else { end };
+            c.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), end], RGBColor(120, 120, 120).stroke_width(1))))?;
+            c.draw_series(std::iter::once(Text::new(l.clone(), (end.0 * 0.97, end.1 * 0.97), (FONT, 13).into_font().color(&RGBColor(90, 90, 90)))))?;
+        }
+        for (vi, (lab, cd)) in curves.iter().enumerate() {
+            let col = PALETTE[vi % PALETTE.len()];
+            let mut legend_done = false;
+            for m in &cd.modes {
+                // Forward-whirl stretches only: the branches a forward critical speed is read on.
+                let mut seg: Vec<(f64, f64)> = Vec::new();
+                let mut segs = Vec::new();
+                for (k, &s) in cd.speeds_rpm.iter().enumerate() {
+                    let f = m.frequencies_hz.get(k).copied().unwrap_or(f64::NAN);
+                    if m.whirl.get(k) == Some(&Whirl::Forward) && f.is_finite() && f <= fmax * 1.02 {
+                        seg.push((s, f));
+                    } else if !seg.is_empty() {
+                        segs.push(std::mem::take(&mut seg));
+                    }
+                }
+                if !seg.is_empty() {
+                    segs.push(seg);
+                }
+                for sg in segs.into_iter().filter(|s| s.len() > 1) {
+                    let series = c.draw_series(LineSeries::new(sg, col.stroke_width(2)))?;
+                    if !legend_done {
+                        series.label(lab.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], col.stroke_width(3)));
+                        legend_done = true;
+                    }
+                }
+            }
+            let crit: Vec<(f64, f64)> = cd.critical_speeds.iter().filter(|k| k.whirl == Whirl::Forward && k.rpm <= smax).map(|k| (k.rpm, k.frequency_hz)).collect();
+            c.draw_series(crit.into_iter().map(|p| Circle::new(p, 6, col.stroke_width(2))))?;
+        }
+        c.configure_series_labels().background_style(WHITE.mix(0.9)).border_style(BLACK).label_font((FONT, 13)).position(SeriesLabelPosition::UpperLeft).draw()?;
+        Ok(())
+    })
+}

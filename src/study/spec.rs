@@ -121,6 +121,17 @@ pub enum OutputKind {
         /// Order label.
         order: String,
     },
+    /// Largest steady-state amplitude (m) of one order at a sensor over the Campbell speed
+    /// grid: the linear harmonic response to the rotating loads (imbalances and tumble) of
+    /// that order, i.e. the order peak of a slow linear run-up.
+    PeakOrder {
+        /// Sensor.
+        sensor: String,
+        /// Order label, e.g. "1x shaft".
+        order: String,
+        /// Report the speed (rpm) of the peak instead of its amplitude.
+        rpm: bool,
+    },
     /// Largest |H| (receptance, m/N) between two sensors over a band.
     PeakFrf {
         /// Input sensor.
@@ -143,6 +154,7 @@ impl OutputKind {
             OutputKind::FirstCriticalRpm { .. } | OutputKind::MarginToRange { .. } => "campbell",
             OutputKind::ModeHz { .. } => "modes",
             OutputKind::PeakFrf { .. } => "frf",
+            OutputKind::PeakOrder { .. } => "runup",
         }
     }
     /// Unit of the value.
@@ -151,6 +163,8 @@ impl OutputKind {
             OutputKind::FirstCriticalRpm { .. } | OutputKind::MarginToRange { .. } => "rpm",
             OutputKind::ModeHz { .. } => "Hz",
             OutputKind::PeakFrf { .. } => "m/N",
+            OutputKind::PeakOrder { rpm: false, .. } => "m",
+            OutputKind::PeakOrder { rpm: true, .. } => "rpm",
         }
     }
 }
@@ -195,6 +209,9 @@ pub struct Study {
     pub campbell_speeds: Option<(f64, f64, usize)>,
     /// Outputs.
     pub outputs: Vec<Output>,
+    /// Variants whose Campbell diagrams are overlaid (`[plots] campbell_variants`; default
+    /// the first and the last).
+    pub campbell_variants: Option<Vec<usize>>,
 }
 
 /// One variant: its index in the design and one value per parameter.
@@ -206,7 +223,7 @@ pub struct Variant {
     pub values: Vec<ParamValue>,
 }
 
-const TOP_KEYS: &[&str] = &["system", "analyses", "parameter", "sampling", "campbell", "output", "description", "name"];
+const TOP_KEYS: &[&str] = &["system", "analyses", "parameter", "sampling", "campbell", "output", "description", "name", "plots"];
 
 fn e(file: &Path, msg: String) -> anyhow::Error {
     InputError::in_file(file, msg).into()
@@ -262,8 +279,8 @@ impl Study {
             Some(_) => return Err(e(path, "analyses: must be a list of strings, e.g. [\"modes\", \"campbell\"]".into())),
         };
         for a in &analyses {
-            if !["modes", "campbell", "frf"].contains(&a.as_str()) {
-                return Err(e(path, format!("analyses: unknown analysis '{a}' (use modes, campbell, frf)")));
+            if !["modes", "campbell", "frf", "runup"].contains(&a.as_str()) {
+                return Err(e(path, format!("analyses: unknown analysis '{a}' (use modes, campbell, frf, runup)")));
             }
         }
         let sampling = match root.get("sampling") {
@@ -432,14 +449,52 @@ impl Study {
                     };
                     OutputKind::PeakFrf { input: get_str(t, "input", &who, path)?, output: get_str(t, "output", &who, path)?, band_hz: [lo, hi], points, rpm }
                 }
-                k => return Err(e(path, format!("{who}: unknown kind '{k}' (use first_critical_rpm, mode_hz, margin_to_range, peak_frf)"))),
+                "peak_order" | "peak_order_rpm" => {
+                    check_keys(t, &["name", "kind", "sensor", "order"], &who, path)?;
+                    OutputKind::PeakOrder { sensor: get_str(t, "sensor", &who, path)?, order: get_str(t, "order", &who, path)?, rpm: kind_s == "peak_order_rpm" }
+                }
+                k => return Err(e(path, format!("{who}: unknown kind '{k}' (use first_critical_rpm, mode_hz, margin_to_range, peak_frf, peak_order, peak_order_rpm)"))),
             };
             if !analyses.iter().any(|a| a == kind.analysis()) {
                 return Err(e(path, format!("{who}: needs the '{}' analysis; add it to analyses", kind.analysis())));
             }
             outputs.push(Output { name, kind });
         }
-        Ok(Study { file: path.to_path_buf(), system, analyses, parameters, sampling, campbell_speeds, outputs })
+        if outputs.iter().any(|o| o.kind.analysis() == "runup") && !analyses.iter().any(|a| a == "campbell") {
+            return Err(e(path, "analyses: \"runup\" uses the Campbell speed grid; add \"campbell\"".into()));
+        }
+        let campbell_variants = match root.get("plots") {
+            None => None,
+            Some(toml::Value::Table(t)) => {
+                check_keys(t, &["campbell_variants"], "plots", path)?;
+                match t.get("campbell_variants") {
+                    None => None,
+                    Some(toml::Value::Array(a)) => Some(
+                        a.iter()
+                            .map(|v| v.as_integer().filter(|&i| i >= 0).map(|i| i as usize).ok_or_else(|| e(path, "plots: campbell_variants must be variant indices (integers >= 0)".into())))
+                            .collect::<anyhow::Result<Vec<usize>>>()?,
+                    ),
+                    Some(_) => return Err(e(path, "plots: campbell_variants must be a list of variant indices".into())),
+                }
+            }
+            Some(_) => return Err(e(path, "plots: must be a table".into())),
+        };
+        let study = Study { file: path.to_path_buf(), system, analyses, parameters, sampling, campbell_speeds, outputs, campbell_variants };
+        if let Some(cv) = &study.campbell_variants {
+            let n = study.variant_count();
+            if let Some(bad) = cv.iter().find(|&&i| i >= n) {
+                return Err(e(path, format!("plots: campbell_variants: variant {bad} is not in the design (indices 0..{})", n.saturating_sub(1))));
+            }
+        }
+        Ok(study)
+    }
+
+    /// Number of variants of the design.
+    pub fn variant_count(&self) -> usize {
+        match self.sampling {
+            Sampling::Factorial => self.parameters.iter().map(|p| p.values.len()).product(),
+            Sampling::Lhs { samples, .. } => samples,
+        }
     }
 
     /// The design: every variant with its parameter values, in index order (deterministic).

@@ -99,7 +99,7 @@ fn factorial_physics_threads_and_resume() {
     assert!((stiff.outputs[2] - 122.291).abs() < 0.01 * 122.291, "f_shaft {}", stiff.outputs[2]);
 
     // Independent check of the crossing: complex modes at n1 hold one at n1 / 60 Hz.
-    let text = prep.text(&prep.variants[6]).unwrap();
+    let text = prep.text(&prep.variants[6], &cache()).unwrap();
     assert_eq!(prep.variants[6].values, stiff.values);
     let model = rotorcms::system::model::SystemModel::from_str(&text, &system(), &cache(), None, &|_| {}).unwrap();
     let (_, basis, _) = rotorcms::system::commands::solve_loaded(&model, &Default::default(), &|_| {}).unwrap();
@@ -173,7 +173,7 @@ order = "1x shaft"
     study::run(&prep, &StudyOptions { plots: false, ..opts(&d2, 2) }).unwrap();
     assert_eq!(csv_of(&d1), csv_of(&d2));
     // Scaling the whole stiffness array is applied to every entry.
-    let t: toml::Table = toml::from_str(&prep.text(&prep.variants[0]).unwrap()).unwrap();
+    let t: toml::Table = toml::from_str(&prep.text(&prep.variants[0], &cache()).unwrap()).unwrap();
     let s = prep.variants[0].values[0].axis_value();
     let k: Vec<f64> = t["connector"][0]["stiffness"].as_array().unwrap().iter().map(|v| v.as_float().unwrap()).collect();
     assert_eq!(k, vec![1e12 * s, 1e12 * s, 1e12 * s, 0.0, 0.0, 0.0]);

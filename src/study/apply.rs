@@ -184,10 +184,24 @@ pub fn apply_mesh(def: &mut toml::Table, fp: &FieldPath, value: &ParamValue, sca
     let mut at = String::from("part");
     for k in &fp.mesh {
         at += &format!(".{k}");
-        t = match t.get_mut(k) {
-            Some(toml::Value::Table(x)) => x,
-            Some(_) => return Err(format!("'{at}' is not a table")),
-            None => return Err(format!("the part definition has no [{at}]")),
+        // `key[i]`: entry i of an array of tables (e.g. `segment[0]` of a stepped shaft).
+        let (key, idx) = match k.split_once('[') {
+            Some((a, rest)) => (a, Some(rest.strip_suffix(']').and_then(|x| x.trim().parse::<usize>().ok()).ok_or_else(|| format!("bad index in '{k}'"))?)),
+            None => (k.as_str(), None),
+        };
+        t = match (t.get_mut(key), idx) {
+            (Some(toml::Value::Table(x)), None) => x,
+            (Some(toml::Value::Array(a)), Some(i)) => {
+                let n = a.len();
+                match a.get_mut(i) {
+                    Some(toml::Value::Table(x)) => x,
+                    Some(_) => return Err(format!("'{at}' is not a table")),
+                    None => return Err(format!("'{at}': index {i} out of range ({n} entries)")),
+                }
+            }
+            (Some(toml::Value::Array(_)), None) => return Err(format!("'{at}' is an array of tables: give an index, e.g. {key}[0]")),
+            (Some(_), _) => return Err(format!("'{at}' is not a table")),
+            (None, _) => return Err(format!("the part definition has no [{at}]")),
         };
     }
     if t.get(&fp.field).is_none() {
@@ -257,13 +271,15 @@ pub fn variant_text(base: &toml::Table, paths: &[(String, FieldPath, bool)], val
             let dtext = toml::to_string(d)?;
             let key = crate::reduction::cache::key_hex(blake3::hash(dtext.as_bytes()).as_bytes());
             let folder = dir.join(format!("{}-{}", m.part, &key[..16]));
+            std::fs::create_dir_all(&folder).map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", folder.display()))?;
+            // Absolute: the system loader resolves recipes against the system file's folder.
+            let folder = std::fs::canonicalize(&folder).map_err(|e| anyhow::anyhow!("{}: {e}", folder.display()))?;
             let def_file = folder.join("part.toml");
             let mut recipe = m.recipe.clone();
             recipe.insert("part".into(), toml::Value::String(def_file.display().to_string()));
             let rtext = toml::to_string(&recipe)?;
             let recipe_file = folder.join("recipe.toml");
             if !(recipe_file.exists() && std::fs::read_to_string(&recipe_file).ok().as_deref() == Some(rtext.as_str())) {
-                std::fs::create_dir_all(&folder).map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", folder.display()))?;
                 crate::atomic_write::write_atomic(&def_file, dtext.as_bytes())?;
                 crate::atomic_write::write_atomic(&recipe_file, rtext.as_bytes())?;
             }

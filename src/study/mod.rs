@@ -93,6 +93,8 @@ pub struct Prepared {
     /// The design.
     pub variants: Vec<Variant>,
     paths: Vec<(String, apply::FieldPath, bool)>,
+    /// Per path after the parameters: (parameter, link index).
+    links: Vec<(usize, usize)>,
     base: toml::Table,
     meshes: Vec<apply::MeshBase>,
 }
@@ -121,6 +123,15 @@ pub fn prepare(study: Study) -> anyhow::Result<Prepared> {
         let fp = apply::parse_path(&p.path).map_err(|m| InputError::in_file(&study.file, format!("parameter {}: path '{}': {m}", k + 1, p.path)))?;
         paths.push((p.path.clone(), fp, p.scale));
     }
+    // Linked fields after the parameters; their values follow the parameter's level.
+    let mut links = Vec::new();
+    for (k, p) in study.parameters.iter().enumerate() {
+        for (li, l) in p.links.iter().enumerate() {
+            let fp = apply::parse_path(&l.path).map_err(|m| InputError::in_file(&study.file, format!("parameter {} link {}: path '{}': {m}", k + 1, li + 1, l.path)))?;
+            paths.push((l.path.clone(), fp, l.scale));
+            links.push((k, li));
+        }
+    }
     let text = std::fs::read_to_string(&study.system).map_err(|e| InputError::in_file(&study.file, format!("system '{}': cannot read: {e}", study.system.display())))?;
     let base: toml::Table = toml::from_str(&text).map_err(|e| InputError::in_file(&study.system, e.message().to_string()))?;
     let variants = study.variants();
@@ -138,33 +149,45 @@ pub fn prepare(study: Study) -> anyhow::Result<Prepared> {
     // Each parameter alone at its first value: errors of the system schema (unknown field,
     // wrong type) are then the parameter's.
     if let Some(v0) = variants.first() {
+        let v0 = expand(&study, &links, &v0.values);
         for (k, (p, fp, scale)) in paths.iter().enumerate() {
             let who = |m: String| InputError::in_file(&study.file, format!("parameter {}: path '{p}': {m}", k + 1));
             if fp.is_mesh {
                 let m = meshes.iter().find(|m| Some(&m.part) == fp.entry.as_ref()).ok_or_else(|| who("no such part".into()))?;
                 let mut d = m.def.clone();
-                apply::apply_mesh(&mut d, fp, &v0.values[k], *scale).map_err(who)?;
+                apply::apply_mesh(&mut d, fp, &v0[k], *scale).map_err(who)?;
                 let text = toml::to_string(&d)?;
                 crate::mesh::generators::parse_part_toml(&text, &m.recipe_path).map_err(|e| who(format!("the edited part definition is invalid: {e}")))?;
                 continue;
             }
             let mut t = base.clone();
-            apply::apply(&mut t, fp, &v0.values[k], *scale).map_err(who)?;
+            apply::apply(&mut t, fp, &v0[k], *scale).map_err(who)?;
             let s = toml::to_string(&t)?;
             toml::from_str::<SystemFile>(&s).map_err(|e| who(format!("the edited system file is invalid: {}", e.message().trim())))?;
         }
     }
     for v in &variants {
-        apply::variant_text(&base, &paths, &v.values, &meshes, None).map_err(|e| InputError::in_file(&study.file, format!("variant {}: {e}", v.index)))?;
+        apply::variant_text(&base, &paths, &expand(&study, &links, &v.values), &meshes, None).map_err(|e| InputError::in_file(&study.file, format!("variant {}: {e}", v.index)))?;
     }
-    Ok(Prepared { study, variants, paths, base, meshes })
+    Ok(Prepared { study, variants, paths, links, base, meshes })
+}
+
+/// A variant's values followed by its linked values (the link's value at the parameter's level).
+fn expand(study: &Study, links: &[(usize, usize)], values: &[ParamValue]) -> Vec<ParamValue> {
+    let mut out = values.to_vec();
+    for &(k, li) in links {
+        let p = &study.parameters[k];
+        let level = p.values.iter().position(|x| Some(x) == values.get(k)).unwrap_or(0);
+        out.push(p.links[li].values[level].clone());
+    }
+    out
 }
 
 impl Prepared {
     /// The system file text of a variant; mesh parameters write their edited part
     /// definitions under the cache (see [`parts_dir`]).
     pub fn text(&self, v: &Variant, cache_dir: &Path) -> anyhow::Result<String> {
-        apply::variant_text(&self.base, &self.paths, &v.values, &self.meshes, Some(&parts_dir(cache_dir)))
+        apply::variant_text(&self.base, &self.paths, &expand(&self.study, &self.links, &v.values), &self.meshes, Some(&parts_dir(cache_dir)))
     }
 
     /// Does the study vary a part's mesh (so some variants need their own reductions)?
@@ -199,10 +222,11 @@ impl Prepared {
     /// parameter values.
     pub fn cache_variants(&self) -> Vec<&Variant> {
         let mesh_k: Vec<usize> = (0..self.paths.len()).filter(|&k| self.paths[k].1.is_mesh).collect();
-        let mut seen: Vec<Vec<&ParamValue>> = Vec::new();
+        let mut seen: Vec<Vec<ParamValue>> = Vec::new();
         let mut out = Vec::new();
         for v in &self.variants {
-            let key: Vec<&ParamValue> = mesh_k.iter().map(|&k| &v.values[k]).collect();
+            let all = expand(&self.study, &self.links, &v.values);
+            let key: Vec<ParamValue> = mesh_k.iter().map(|&k| all[k].clone()).collect();
             if !seen.contains(&key) {
                 seen.push(key);
                 out.push(v);

@@ -96,6 +96,20 @@ pub struct Parameter {
     pub range: Option<[f64; 2]>,
     /// Values multiply the file's value (element-wise for arrays) instead of replacing it.
     pub scale: bool,
+    /// Fields set together with this parameter, one value per level of it (`[[parameter.link]]`,
+    /// lists and factorials only): e.g. the imbalance's position with the core bit's length.
+    pub links: Vec<Link>,
+}
+
+/// A field that follows a parameter's level.
+#[derive(Debug, Clone)]
+pub struct Link {
+    /// Path, as for a parameter.
+    pub path: String,
+    /// One value per value of the parameter.
+    pub values: Vec<ParamValue>,
+    /// Values multiply the file's value.
+    pub scale: bool,
 }
 
 /// What an output measures.
@@ -331,7 +345,7 @@ impl Study {
         for (i, p) in params.iter().enumerate() {
             let who = format!("parameter {}", i + 1);
             let t = p.as_table().ok_or_else(|| e(path, format!("{who}: must be a table")))?;
-            check_keys(t, &["path", "values", "range", "levels", "scale"], &who, path)?;
+            check_keys(t, &["path", "values", "range", "levels", "scale", "link"], &who, path)?;
             let ppath = get_str(t, "path", &who, path)?;
             let who = format!("{who} ('{ppath}')");
             let scale = match t.get("scale") {
@@ -390,7 +404,40 @@ impl Study {
             if matches!(sampling, Sampling::Lhs { .. }) && range.is_none() {
                 return Err(e(path, format!("{who}: LHS sampling needs range = [lo, hi]")));
             }
-            parameters.push(Parameter { path: ppath, values, range, scale });
+            let mut links = Vec::new();
+            match t.get("link") {
+                None => {}
+                Some(toml::Value::Array(ls)) => {
+                    if values.is_empty() {
+                        return Err(e(path, format!("{who}: link needs values (a list or a factorial range), not sampling")));
+                    }
+                    for (li, l) in ls.iter().enumerate() {
+                        let lw = format!("{who}: link {}", li + 1);
+                        let lt = l.as_table().ok_or_else(|| e(path, format!("{lw}: must be a table")))?;
+                        check_keys(lt, &["path", "values", "scale"], &lw, path)?;
+                        let lpath = get_str(lt, "path", &lw, path)?;
+                        let lscale = match lt.get("scale") {
+                            None => false,
+                            Some(toml::Value::Boolean(b)) => *b,
+                            Some(_) => return Err(e(path, format!("{lw}: scale must be true or false"))),
+                        };
+                        let a = lt.get("values").and_then(|v| v.as_array()).ok_or_else(|| e(path, format!("{lw}: values must be a list, one per value of the parameter")))?;
+                        if a.len() != values.len() {
+                            return Err(e(path, format!("{lw}: {} values for the parameter's {} values", a.len(), values.len())));
+                        }
+                        let mut lv = Vec::new();
+                        for (j, x) in a.iter().enumerate() {
+                            lv.push(match x {
+                                toml::Value::Array(inner) => ParamValue::Array(inner.iter().map(num).collect::<Option<Vec<f64>>>().ok_or_else(|| e(path, format!("{lw}: values[{j}] must hold numbers")))?),
+                                x => ParamValue::Num(num(x).filter(|v| v.is_finite()).ok_or_else(|| e(path, format!("{lw}: values[{j}] must be a finite number or a list")))?),
+                            });
+                        }
+                        links.push(Link { path: lpath, values: lv, scale: lscale });
+                    }
+                }
+                Some(_) => return Err(e(path, format!("{who}: link must be [[parameter.link]] tables"))),
+            }
+            parameters.push(Parameter { path: ppath, values, range, scale, links });
         }
         let outs = match root.get("output") {
             Some(toml::Value::Array(a)) if !a.is_empty() => a.clone(),

@@ -280,6 +280,9 @@ pub enum Command {
         /// Cache directory of superelements.
         #[arg(long, default_value = "reductions/cache")]
         cache: PathBuf,
+        /// Duration of the run-up ramp over the operating range (s).
+        #[arg(long, default_value_t = 10.0)]
+        runup_duration: f64,
     },
     /// Generate a part from its TOML definition and write it as .inp, .vtu or a .png picture.
     Mesh {
@@ -415,8 +418,8 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             merge,
             warm_cache,
         }),
-        Command::Report { system, study, measured, out, cache } => {
-            crate::report::report_command(&crate::report::ReportOptions { system, study, measured, out, cache }).map(|_| ())
+        Command::Report { system, study, measured, out, cache, runup_duration } => {
+            crate::report::report_command(&crate::report::ReportOptions { system, study, measured, out, cache, runup_s: runup_duration }).map(|_| ())
         }
         Command::Modes { system, sys, json, png } => {
             crate::system::commands::modes_command(&system, &sys.options(), json.as_deref(), png.as_deref()).map(|_| ())

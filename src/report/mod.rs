@@ -27,6 +27,8 @@ pub struct ReportOptions {
     pub out: PathBuf,
     /// Superelement cache.
     pub cache: PathBuf,
+    /// Duration of the run-up ramp over the operating range (s).
+    pub runup_s: f64,
 }
 
 /// One page: a PNG and its caption.
@@ -194,6 +196,9 @@ pub fn report_command(o: &ReportOptions) -> anyhow::Result<Vec<Page>> {
             return Err(crate::error::InputError::in_file(m, "--measured: no such file").into());
         }
     }
+    if !(o.runup_s.is_finite() && o.runup_s > 0.0) {
+        return Err(crate::error::InputError::Entity(format!("--runup-duration {} s: must be > 0", o.runup_s)).into());
+    }
     crate::study::check_cache_writable(&o.cache)?;
     let date = now_utc();
     let opts = SystemOptions { cache_dir: o.cache.clone(), ..Default::default() };
@@ -343,7 +348,7 @@ pub fn report_command(o: &ReportOptions) -> anyhow::Result<Vec<Page>> {
     // 6. Run-up.
     pb.set_message("linear run-up");
     let rdir = out.join("runup");
-    let ro = crate::system::runup::RunupOptions::default();
+    let ro = crate::system::runup::RunupOptions { duration_s: o.runup_s, ..Default::default() };
     let rs = crate::system::runup::run_runup(&solved, &ro, &rdir)?;
     let peaks: Vec<String> = rs.order_peaks.iter().filter(|p| p.peak_amplitude.is_finite() && p.peak_amplitude > 0.0).take(4).map(|p| format!("{} at {}: {:.2e} m at {:.0} rpm", p.label, p.sensor, p.peak_amplitude, p.peak_rpm)).collect();
     for (file, what) in [("orders.png", "Order amplitudes"), ("waterfall.png", "Waterfall")] {

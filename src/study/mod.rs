@@ -56,6 +56,8 @@ pub struct VariantResult {
     pub outputs: Vec<f64>,
     /// Wall time of the variant (s); not part of the CSV.
     pub seconds: f64,
+    /// Its parts: load, assembly, modes at rest, analyses (s); not part of the CSV.
+    pub timing: [f64; 4],
 }
 
 /// What a run did.
@@ -73,6 +75,8 @@ pub struct StudySummary {
     pub seconds: f64,
     /// Mean wall time of a computed variant (s).
     pub seconds_per_variant: f64,
+    /// Mean of its parts over the computed variants: load, assembly, modes, analyses (s).
+    pub timing_per_variant: [f64; 4],
     /// All finished results, by index.
     pub results: Vec<VariantResult>,
     /// The CSV written.
@@ -258,7 +262,7 @@ fn jsonl_line(r: &VariantResult, study: &Study) -> String {
     for (p, v) in study.parameters.iter().zip(&r.values) {
         params.insert(p.path.clone(), v.to_json());
     }
-    serde_json::json!({"index": r.index, "parameters": params, "outputs": outs, "seconds": r.seconds}).to_string()
+    serde_json::json!({"index": r.index, "parameters": params, "outputs": outs, "seconds": r.seconds, "timing_s": {"load": r.timing[0], "assembly": r.timing[1], "modes": r.timing[2], "analyses": r.timing[3]}}).to_string()
 }
 
 /// Finished variants of an earlier run whose parameter values still match the design; lines
@@ -280,7 +284,8 @@ pub fn read_done(path: &Path, prep: &Prepared) -> anyhow::Result<BTreeMap<usize,
         if prep.study.outputs.iter().any(|o| v["outputs"].get(&o.name).is_none()) {
             continue;
         }
-        done.insert(index, VariantResult { index, values: var.values.clone(), outputs: outs, seconds: v["seconds"].as_f64().unwrap_or(0.0) });
+        let tm = |k: &str| v["timing_s"][k].as_f64().unwrap_or(f64::NAN);
+        done.insert(index, VariantResult { index, values: var.values.clone(), outputs: outs, seconds: v["seconds"].as_f64().unwrap_or(0.0), timing: [tm("load"), tm("assembly"), tm("modes"), tm("analyses")] });
     }
     Ok(done)
 }
@@ -338,8 +343,8 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
     }
     let one_variant = |v: &Variant, one: &rayon::ThreadPool| -> Result<VariantResult, (usize, anyhow::Error)> {
         let tv = std::time::Instant::now();
-        let outs = one.install(|| prep.evaluate(v, &opts.cache_dir)).map_err(|e| (v.index, e))?;
-        let r = VariantResult { index: v.index, values: v.values.clone(), outputs: outs, seconds: tv.elapsed().as_secs_f64() };
+        let ev = one.install(|| prep.evaluate_full(v, &opts.cache_dir)).map_err(|e| (v.index, e))?;
+        let r = VariantResult { index: v.index, values: v.values.clone(), outputs: ev.outputs, seconds: tv.elapsed().as_secs_f64(), timing: ev.seconds };
         let line = jsonl_line(&r, &prep.study) + "\n";
         if let Ok(mut f) = file.lock() {
             // One write per line; a crash leaves at most a partial last line.
@@ -400,10 +405,16 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
     pb.finish_and_clear();
     let mut failed = Vec::new();
     let mut secs = Vec::new();
+    let mut tsum = [0.0; 4];
     let mut input_error = None;
     for r in fresh {
         match r {
-            Ok(r) => secs.push(r.seconds),
+            Ok(r) => {
+                secs.push(r.seconds);
+                for (a, b) in tsum.iter_mut().zip(r.timing) {
+                    *a += b;
+                }
+            }
             Err((i, e)) => {
                 if input_error.is_none() && e.downcast_ref::<InputError>().is_some() {
                     input_error = Some(e.context(format!("study {}: variant {i}", prep.study.file.display())));
@@ -431,6 +442,7 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
         failed,
         seconds: t0.elapsed().as_secs_f64(),
         seconds_per_variant: if computed > 0 { secs.iter().sum::<f64>() / computed as f64 } else { 0.0 },
+        timing_per_variant: tsum.map(|t| if computed > 0 { t / computed as f64 } else { 0.0 }),
         results,
         csv,
         plots,
@@ -601,6 +613,10 @@ pub fn study_main(a: &StudyArgs) -> anyhow::Result<()> {
     let s = run(&prep, &opts)?;
     print!("{}", format_table(&prep.study, &s.results));
     println!("{} computed ({:.2} s per variant), {} resumed, {} failed, {:.1} s wall", s.computed, s.seconds_per_variant, s.resumed, s.failed.len(), s.seconds);
+    if s.computed > 0 {
+        let [l, a, m, x] = s.timing_per_variant;
+        println!("per variant: load {l:.2} s, assembly {a:.2} s, modes at rest {m:.2} s, analyses {x:.2} s");
+    }
     println!("wrote {}", s.csv.display());
     for p in &s.plots {
         println!("wrote {}", p.display());

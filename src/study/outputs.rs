@@ -77,8 +77,8 @@ pub struct Evaluated {
     pub outputs: Vec<f64>,
     /// The Campbell diagram, when the study runs one.
     pub campbell: Option<linear::Campbell>,
-    /// Seconds: load, assembly + modes, analyses.
-    pub seconds: [f64; 3],
+    /// Seconds: load (superelements from the cache), assembly, modes at rest, analyses.
+    pub seconds: [f64; 4],
 }
 
 /// Run the study's analyses on a loaded variant model and evaluate every output (NaN when a
@@ -86,7 +86,7 @@ pub struct Evaluated {
 pub fn evaluate(study: &Study, model: SystemModel, cache_dir: &std::path::Path) -> anyhow::Result<Evaluated> {
     let t0 = std::time::Instant::now();
     let opts = SystemOptions { cache_dir: cache_dir.to_path_buf(), ..Default::default() };
-    let (sys, basis, _) = solve_loaded(&model, &opts, &|_| {})?;
+    let (sys, basis, [t_asm, t_modes]) = solve_loaded(&model, &opts, &|_| {})?;
     let t1 = t0.elapsed().as_secs_f64();
     let solved = Solved { model, sys, basis, timing_s: [0.0; 3] };
     let (model, sys, basis) = (&solved.model, &solved.sys, &solved.basis);
@@ -164,7 +164,7 @@ pub fn evaluate(study: &Study, model: SystemModel, cache_dir: &std::path::Path) 
         };
         out.push(v);
     }
-    Ok(Evaluated { outputs: out, campbell, seconds: [0.0, t1, t0.elapsed().as_secs_f64() - t1] })
+    Ok(Evaluated { outputs: out, campbell, seconds: [0.0, t_asm, t_modes, t0.elapsed().as_secs_f64() - t1] })
 }
 
 /// Lowest forward-whirl crossing of `order` (optionally inside the operating range); NaN if

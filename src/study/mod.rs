@@ -481,7 +481,7 @@ pub fn draw_plots(prep: &Prepared, results: &[VariantResult], dir: &Path, cache_
             let Some(v) = prep.variants.get(i) else { continue };
             let e = one.install(|| prep.evaluate_full(v, cache_dir))?;
             if let Some(c) = e.campbell {
-                curves.push((variant_label(&prep.study, v), c));
+                curves.push((variant_label(prep, v), c));
             }
         }
         if !curves.is_empty() {
@@ -493,17 +493,27 @@ pub fn draw_plots(prep: &Prepared, results: &[VariantResult], dir: &Path, cache_
     Ok(plots)
 }
 
-/// "variant 3: preload_n=2500, ..." with short parameter names (last path segment).
-pub fn variant_label(study: &Study, v: &Variant) -> String {
-    let parts: Vec<String> = study
+/// "#3: preload=2500, ..." with short parameter names (last path segment); an array
+/// parameter shows its first entry that varies over the design.
+pub fn variant_label(prep: &Prepared, v: &Variant) -> String {
+    let parts: Vec<String> = prep
+        .study
         .parameters
         .iter()
+        .enumerate()
         .zip(&v.values)
-        .map(|(p, x)| {
+        .map(|((k, p), x)| {
             let short = p.path.rsplit('.').next().unwrap_or(&p.path);
-            let val = x.axis_value();
+            let (name, val) = match x {
+                ParamValue::Array(a) => {
+                    let first = prep.variants.first().map(|f| &f.values[k]);
+                    let j = (0..a.len()).find(|&j| prep.variants.iter().any(|w| matches!(&w.values[k], ParamValue::Array(b) if b.get(j) != a.get(j)) || (matches!(first, Some(ParamValue::Array(b)) if b.get(j) != a.get(j))))).unwrap_or(0);
+                    (format!("{short}[{j}]"), a.get(j).copied().unwrap_or(f64::NAN))
+                }
+                ParamValue::Num(n) => (short.to_string(), *n),
+            };
             let t = if val != 0.0 && (val.abs() < 1e-2 || val.abs() >= 1e5) { format!("{val:.3e}") } else { format!("{}", (val * 1e4).round() / 1e4) };
-            format!("{short}{}={t}", if p.scale { "(x)" } else { "" })
+            format!("{name}{}={t}", if p.scale { "(x)" } else { "" })
         })
         .collect();
     format!("#{}: {}", v.index, parts.join(", "))

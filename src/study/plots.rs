@@ -40,6 +40,21 @@ fn pad(lo: f64, hi: f64) -> (f64, f64) {
     (lo - 0.08 * d, hi + 0.08 * d)
 }
 
+/// The numbers of parameter `k` on a plot axis, and the entry shown: a number parameter is
+/// itself; an array parameter (e.g. a bearing's load-deflection table) is shown by its first
+/// entry that varies over the design (`Some(j)`: the axis is `path[j]`).
+pub fn param_axis(results: &[VariantResult], k: usize) -> (Vec<f64>, Option<usize>) {
+    use super::ParamValue;
+    let arrays: Vec<&Vec<f64>> = results.iter().filter_map(|r| if let ParamValue::Array(a) = &r.values[k] { Some(a) } else { None }).collect();
+    if arrays.len() == results.len() && !arrays.is_empty() {
+        let n = arrays.iter().map(|a| a.len()).min().unwrap_or(0);
+        if let Some(j) = (0..n).find(|&j| arrays.iter().any(|a| a[j] != arrays[0][j])) {
+            return (arrays.iter().map(|a| a[j]).collect(), Some(j));
+        }
+    }
+    (results.iter().map(|r| r.values[k].axis_value()).collect(), None)
+}
+
 /// Main effect curve: mean output per distinct parameter value (at most 10 distinct values),
 /// else per equal-width bin (5 bins), as (x, mean) points.
 pub fn main_effect(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
@@ -67,9 +82,13 @@ pub fn main_effect(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
         .collect()
 }
 
-fn label(study: &Study, k: usize, log: bool) -> String {
+fn label_at(study: &Study, k: usize, log: bool, entry: Option<usize>) -> String {
     let p = &study.parameters[k];
-    let s = if p.scale { format!("{} (scale)", p.path) } else { p.path.clone() };
+    let path = match entry {
+        Some(j) => format!("{}[{j}]", p.path),
+        None => p.path.clone(),
+    };
+    let s = if p.scale { format!("{path} (scale)") } else { path };
     if log { format!("log10 {s}") } else { s }
 }
 
@@ -81,7 +100,8 @@ fn file_safe(s: &str) -> String {
 pub fn plot_study(study: &Study, results: &[VariantResult], speed_range_rpm: Option<[f64; 2]>, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let np = study.parameters.len();
     let no = study.outputs.len();
-    let xs: Vec<(bool, Vec<f64>)> = (0..np).map(|k| axis(&results.iter().map(|r| r.values[k].axis_value()).collect::<Vec<_>>())).collect();
+    let entries: Vec<Option<usize>> = (0..np).map(|k| param_axis(results, k).1).collect();
+    let xs: Vec<(bool, Vec<f64>)> = (0..np).map(|k| axis(&param_axis(results, k).0)).collect();
     let ys: Vec<Vec<f64>> = (0..no).map(|j| results.iter().map(|r| r.outputs[j]).collect()).collect();
     let mut written = Vec::new();
     let (cw, ch) = (420u32, 300u32);
@@ -112,7 +132,7 @@ pub fn plot_study(study: &Study, results: &[VariantResult], speed_range_rpm: Opt
                     let mut c = ChartBuilder::on(area).margin(12).x_label_area_size(40).y_label_area_size(70).build_cartesian_2d(xlo..xhi, ylo..yhi)?;
                     c.configure_mesh()
                         .light_line_style(RGBColor(238, 238, 238))
-                        .x_desc(label(study, k, *log))
+                        .x_desc(label_at(study, k, *log, entries[k]))
                         .y_desc(format!("{} [{}]", o.name, o.kind.unit()))
                         .x_labels(5)
                         .y_labels(5)
@@ -183,7 +203,8 @@ pub fn tornado_bars(x: &[Vec<f64>], y: &[f64]) -> Vec<(usize, f64, f64)> {
 pub fn plot_tornado(study: &Study, results: &[VariantResult], path: &Path) -> anyhow::Result<()> {
     let np = study.parameters.len();
     let no = study.outputs.len();
-    let xs: Vec<Vec<f64>> = (0..np).map(|k| results.iter().map(|r| r.values[k].axis_value()).collect()).collect();
+    let axes: Vec<(Vec<f64>, Option<usize>)> = (0..np).map(|k| param_axis(results, k)).collect();
+    let xs: Vec<Vec<f64>> = axes.iter().map(|a| a.0.clone()).collect();
     let cols = if no > 1 { 2 } else { 1 };
     let rows = no.div_ceil(cols);
     let (cw, ch) = (640u32, 90 + 46 * np as u32);
@@ -203,17 +224,17 @@ pub fn plot_tornado(study: &Study, results: &[VariantResult], path: &Path) -> an
             let n = np.max(1) as f64;
             let mut c = ChartBuilder::on(area)
                 .margin(10)
-                .caption(format!("{} [{}], mean {}", o.name, o.kind.unit(), tick(mean)), (FONT, 16))
+                .caption(format!("{} [{}], mean {}", o.name, o.kind.unit(), if fin.is_empty() { "- (no values)".to_string() } else { tick(mean) }), (FONT, 16))
                 .x_label_area_size(36)
                 .y_label_area_size(200)
                 .build_cartesian_2d(-span..span, 0.0..n)?;
-            let names: Vec<String> = bars.iter().map(|b| label(study, b.0, false)).collect();
+            let names: Vec<String> = bars.iter().map(|b| label_at(study, b.0, false, axes[b.0].1)).collect();
             c.configure_mesh()
                 .disable_y_mesh()
                 .light_line_style(RGBColor(238, 238, 238))
                 .x_desc(format!("change from the mean [{}]", o.kind.unit()))
                 .x_labels(5)
-                .x_label_formatter(&|v| tick(*v))
+                .x_label_formatter(&|v| tick(if v.abs() < 1e-9 * span { 0.0 } else { *v }))
                 .y_labels(np.max(1) * 2 + 1)
                 .y_label_formatter(&|v| {
                     let i = (n - *v - 0.5).round();

@@ -262,7 +262,10 @@ fn jsonl_line(r: &VariantResult, study: &Study) -> String {
     for (p, v) in study.parameters.iter().zip(&r.values) {
         params.insert(p.path.clone(), v.to_json());
     }
-    serde_json::json!({"index": r.index, "parameters": params, "outputs": outs, "seconds": r.seconds, "timing_s": {"load": r.timing[0], "assembly": r.timing[1], "modes": r.timing[2], "analyses": r.timing[3]}}).to_string()
+    // serde_json (without its float_roundtrip feature) may read a number back 1 ulp off, so
+    // the outputs are also stored as their exact bits; a resumed or merged CSV then matches.
+    let bits: Vec<String> = r.outputs.iter().map(|x| format!("{:016x}", x.to_bits())).collect();
+    serde_json::json!({"index": r.index, "parameters": params, "outputs": outs, "output_bits": bits, "seconds": r.seconds, "timing_s": {"load": r.timing[0], "assembly": r.timing[1], "modes": r.timing[2], "analyses": r.timing[3]}}).to_string()
 }
 
 /// Finished variants of an earlier run whose parameter values still match the design; lines
@@ -277,10 +280,17 @@ pub fn read_done(path: &Path, prep: &Prepared) -> anyhow::Result<BTreeMap<usize,
             return Err(InputError::at_line(path, ln + 1, format!("variant {index} is not in the design ({} variants): results of another study? use another --out", prep.variants.len())).into());
         };
         let values: Option<Vec<ParamValue>> = prep.study.parameters.iter().map(|p| ParamValue::from_json(&v["parameters"][&p.path])).collect();
-        if values.as_ref() != Some(&var.values) {
+        if !values.as_ref().is_some_and(|vals| same_values(vals, &var.values)) {
             return Err(InputError::at_line(path, ln + 1, format!("variant {index} was computed with other parameter values: results of another study? use another --out")).into());
         }
-        let outs: Vec<f64> = prep.study.outputs.iter().map(|o| v["outputs"][&o.name].as_f64().unwrap_or(f64::NAN)).collect();
+        let mut outs: Vec<f64> = prep.study.outputs.iter().map(|o| v["outputs"][&o.name].as_f64().unwrap_or(f64::NAN)).collect();
+        if let Some(b) = v["output_bits"].as_array().filter(|b| b.len() == outs.len()) {
+            let exact: Option<Vec<f64>> = b.iter().map(|x| x.as_str().and_then(|h| u64::from_str_radix(h, 16).ok()).map(f64::from_bits)).collect();
+            // Only when they are the same numbers (a hand-edited line keeps its text).
+            if let Some(ex) = exact.filter(|ex| ex.iter().zip(&outs).all(|(a, b)| close(*a, *b))) {
+                outs = ex;
+            }
+        }
         if prep.study.outputs.iter().any(|o| v["outputs"].get(&o.name).is_none()) {
             continue;
         }
@@ -288,6 +298,20 @@ pub fn read_done(path: &Path, prep: &Prepared) -> anyhow::Result<BTreeMap<usize,
         done.insert(index, VariantResult { index, values: var.values.clone(), outputs: outs, seconds: v["seconds"].as_f64().unwrap_or(0.0), timing: [tm("load"), tm("assembly"), tm("modes"), tm("analyses")] });
     }
     Ok(done)
+}
+
+/// Equal to within 4 ulp (JSON text read back without exact rounding), or both NaN.
+fn close(a: f64, b: f64) -> bool {
+    (a.is_nan() && b.is_nan()) || a == b || (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs())
+}
+
+fn same_values(a: &[ParamValue], b: &[ParamValue]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| match (x, y) {
+            (ParamValue::Num(p), ParamValue::Num(q)) => close(*p, *q),
+            (ParamValue::Array(p), ParamValue::Array(q)) => p.len() == q.len() && p.iter().zip(q).all(|(u, v)| close(*u, *v)),
+            _ => false,
+        })
 }
 
 /// The CSV text: index, parameters, outputs (shortest round-trip numbers; empty = none).

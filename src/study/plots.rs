@@ -109,7 +109,9 @@ pub fn plot_study(study: &Study, results: &[VariantResult], speed_range_rpm: Opt
         let size = (cw * np as u32, ch * rows.len() as u32 + 50);
         render_png(path, size, |root| {
             let (head, body) = root.split_vertically(50);
-            head.titled(title, (FONT, 26))?;
+            // The title fits the grid's width (a narrow grid of two parameters clipped it).
+            let fs = (1.7 * size.0 as f64 / title.chars().count().max(1) as f64).clamp(12.0, 26.0);
+            head.titled(title, (FONT, fs))?;
             let cells = body.split_evenly((rows.len(), np));
             for (ri, &j) in rows.iter().enumerate() {
                 let o = &study.outputs[j];

@@ -96,6 +96,20 @@ pub struct Parameter {
     pub range: Option<[f64; 2]>,
     /// Values multiply the file's value (element-wise for arrays) instead of replacing it.
     pub scale: bool,
+    /// Fields set together with this parameter, one value per level of it (`[[parameter.link]]`,
+    /// lists and factorials only): e.g. the imbalance's position with the core bit's length.
+    pub links: Vec<Link>,
+}
+
+/// A field that follows a parameter's level.
+#[derive(Debug, Clone)]
+pub struct Link {
+    /// Path, as for a parameter.
+    pub path: String,
+    /// One value per value of the parameter.
+    pub values: Vec<ParamValue>,
+    /// Values multiply the file's value.
+    pub scale: bool,
 }
 
 /// What an output measures.
@@ -121,6 +135,17 @@ pub enum OutputKind {
         /// Order label.
         order: String,
     },
+    /// Largest steady-state amplitude (m) of one order at a sensor over the Campbell speed
+    /// grid: the linear harmonic response to the rotating loads (imbalances and tumble) of
+    /// that order, i.e. the order peak of a slow linear run-up.
+    PeakOrder {
+        /// Sensor.
+        sensor: String,
+        /// Order label, e.g. "1x shaft".
+        order: String,
+        /// Report the speed (rpm) of the peak instead of its amplitude.
+        rpm: bool,
+    },
     /// Largest |H| (receptance, m/N) between two sensors over a band.
     PeakFrf {
         /// Input sensor.
@@ -143,6 +168,7 @@ impl OutputKind {
             OutputKind::FirstCriticalRpm { .. } | OutputKind::MarginToRange { .. } => "campbell",
             OutputKind::ModeHz { .. } => "modes",
             OutputKind::PeakFrf { .. } => "frf",
+            OutputKind::PeakOrder { .. } => "runup",
         }
     }
     /// Unit of the value.
@@ -151,6 +177,8 @@ impl OutputKind {
             OutputKind::FirstCriticalRpm { .. } | OutputKind::MarginToRange { .. } => "rpm",
             OutputKind::ModeHz { .. } => "Hz",
             OutputKind::PeakFrf { .. } => "m/N",
+            OutputKind::PeakOrder { rpm: false, .. } => "m",
+            OutputKind::PeakOrder { rpm: true, .. } => "rpm",
         }
     }
 }
@@ -195,6 +223,9 @@ pub struct Study {
     pub campbell_speeds: Option<(f64, f64, usize)>,
     /// Outputs.
     pub outputs: Vec<Output>,
+    /// Variants whose Campbell diagrams are overlaid (`[plots] campbell_variants`; default
+    /// the first and the last).
+    pub campbell_variants: Option<Vec<usize>>,
 }
 
 /// One variant: its index in the design and one value per parameter.
@@ -206,7 +237,7 @@ pub struct Variant {
     pub values: Vec<ParamValue>,
 }
 
-const TOP_KEYS: &[&str] = &["system", "analyses", "parameter", "sampling", "campbell", "output", "description", "name"];
+const TOP_KEYS: &[&str] = &["system", "analyses", "parameter", "sampling", "campbell", "output", "description", "name", "plots"];
 
 fn e(file: &Path, msg: String) -> anyhow::Error {
     InputError::in_file(file, msg).into()
@@ -262,8 +293,8 @@ impl Study {
             Some(_) => return Err(e(path, "analyses: must be a list of strings, e.g. [\"modes\", \"campbell\"]".into())),
         };
         for a in &analyses {
-            if !["modes", "campbell", "frf"].contains(&a.as_str()) {
-                return Err(e(path, format!("analyses: unknown analysis '{a}' (use modes, campbell, frf)")));
+            if !["modes", "campbell", "frf", "runup"].contains(&a.as_str()) {
+                return Err(e(path, format!("analyses: unknown analysis '{a}' (use modes, campbell, frf, runup)")));
             }
         }
         let sampling = match root.get("sampling") {
@@ -314,7 +345,7 @@ impl Study {
         for (i, p) in params.iter().enumerate() {
             let who = format!("parameter {}", i + 1);
             let t = p.as_table().ok_or_else(|| e(path, format!("{who}: must be a table")))?;
-            check_keys(t, &["path", "values", "range", "levels", "scale"], &who, path)?;
+            check_keys(t, &["path", "values", "range", "levels", "scale", "link"], &who, path)?;
             let ppath = get_str(t, "path", &who, path)?;
             let who = format!("{who} ('{ppath}')");
             let scale = match t.get("scale") {
@@ -373,7 +404,40 @@ impl Study {
             if matches!(sampling, Sampling::Lhs { .. }) && range.is_none() {
                 return Err(e(path, format!("{who}: LHS sampling needs range = [lo, hi]")));
             }
-            parameters.push(Parameter { path: ppath, values, range, scale });
+            let mut links = Vec::new();
+            match t.get("link") {
+                None => {}
+                Some(toml::Value::Array(ls)) => {
+                    if values.is_empty() {
+                        return Err(e(path, format!("{who}: link needs values (a list or a factorial range), not sampling")));
+                    }
+                    for (li, l) in ls.iter().enumerate() {
+                        let lw = format!("{who}: link {}", li + 1);
+                        let lt = l.as_table().ok_or_else(|| e(path, format!("{lw}: must be a table")))?;
+                        check_keys(lt, &["path", "values", "scale"], &lw, path)?;
+                        let lpath = get_str(lt, "path", &lw, path)?;
+                        let lscale = match lt.get("scale") {
+                            None => false,
+                            Some(toml::Value::Boolean(b)) => *b,
+                            Some(_) => return Err(e(path, format!("{lw}: scale must be true or false"))),
+                        };
+                        let a = lt.get("values").and_then(|v| v.as_array()).ok_or_else(|| e(path, format!("{lw}: values must be a list, one per value of the parameter")))?;
+                        if a.len() != values.len() {
+                            return Err(e(path, format!("{lw}: {} values for the parameter's {} values", a.len(), values.len())));
+                        }
+                        let mut lv = Vec::new();
+                        for (j, x) in a.iter().enumerate() {
+                            lv.push(match x {
+                                toml::Value::Array(inner) => ParamValue::Array(inner.iter().map(num).collect::<Option<Vec<f64>>>().ok_or_else(|| e(path, format!("{lw}: values[{j}] must hold numbers")))?),
+                                x => ParamValue::Num(num(x).filter(|v| v.is_finite()).ok_or_else(|| e(path, format!("{lw}: values[{j}] must be a finite number or a list")))?),
+                            });
+                        }
+                        links.push(Link { path: lpath, values: lv, scale: lscale });
+                    }
+                }
+                Some(_) => return Err(e(path, format!("{who}: link must be [[parameter.link]] tables"))),
+            }
+            parameters.push(Parameter { path: ppath, values, range, scale, links });
         }
         let outs = match root.get("output") {
             Some(toml::Value::Array(a)) if !a.is_empty() => a.clone(),
@@ -432,14 +496,52 @@ impl Study {
                     };
                     OutputKind::PeakFrf { input: get_str(t, "input", &who, path)?, output: get_str(t, "output", &who, path)?, band_hz: [lo, hi], points, rpm }
                 }
-                k => return Err(e(path, format!("{who}: unknown kind '{k}' (use first_critical_rpm, mode_hz, margin_to_range, peak_frf)"))),
+                "peak_order" | "peak_order_rpm" => {
+                    check_keys(t, &["name", "kind", "sensor", "order"], &who, path)?;
+                    OutputKind::PeakOrder { sensor: get_str(t, "sensor", &who, path)?, order: get_str(t, "order", &who, path)?, rpm: kind_s == "peak_order_rpm" }
+                }
+                k => return Err(e(path, format!("{who}: unknown kind '{k}' (use first_critical_rpm, mode_hz, margin_to_range, peak_frf, peak_order, peak_order_rpm)"))),
             };
             if !analyses.iter().any(|a| a == kind.analysis()) {
                 return Err(e(path, format!("{who}: needs the '{}' analysis; add it to analyses", kind.analysis())));
             }
             outputs.push(Output { name, kind });
         }
-        Ok(Study { file: path.to_path_buf(), system, analyses, parameters, sampling, campbell_speeds, outputs })
+        if outputs.iter().any(|o| o.kind.analysis() == "runup") && !analyses.iter().any(|a| a == "campbell") {
+            return Err(e(path, "analyses: \"runup\" uses the Campbell speed grid; add \"campbell\"".into()));
+        }
+        let campbell_variants = match root.get("plots") {
+            None => None,
+            Some(toml::Value::Table(t)) => {
+                check_keys(t, &["campbell_variants"], "plots", path)?;
+                match t.get("campbell_variants") {
+                    None => None,
+                    Some(toml::Value::Array(a)) => Some(
+                        a.iter()
+                            .map(|v| v.as_integer().filter(|&i| i >= 0).map(|i| i as usize).ok_or_else(|| e(path, "plots: campbell_variants must be variant indices (integers >= 0)".into())))
+                            .collect::<anyhow::Result<Vec<usize>>>()?,
+                    ),
+                    Some(_) => return Err(e(path, "plots: campbell_variants must be a list of variant indices".into())),
+                }
+            }
+            Some(_) => return Err(e(path, "plots: must be a table".into())),
+        };
+        let study = Study { file: path.to_path_buf(), system, analyses, parameters, sampling, campbell_speeds, outputs, campbell_variants };
+        if let Some(cv) = &study.campbell_variants {
+            let n = study.variant_count();
+            if let Some(bad) = cv.iter().find(|&&i| i >= n) {
+                return Err(e(path, format!("plots: campbell_variants: variant {bad} is not in the design (indices 0..{})", n.saturating_sub(1))));
+            }
+        }
+        Ok(study)
+    }
+
+    /// Number of variants of the design.
+    pub fn variant_count(&self) -> usize {
+        match self.sampling {
+            Sampling::Factorial => self.parameters.iter().map(|p| p.values.len()).product(),
+            Sampling::Lhs { samples, .. } => samples,
+        }
     }
 
     /// The design: every variant with its parameter values, in index order (deterministic).

@@ -135,6 +135,39 @@ pub enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Diagnose the sim-to-real gap of a part: where the model departs from the measurement,
+    /// which unmodelled effect explains it, how far the gap shrinks.
+    Diagnose {
+        /// Part definition (.toml).
+        model: PathBuf,
+        /// Measured modes (TOML table with types, optional `mass_kg`; or UFF 55/58).
+        #[arg(long)]
+        measured: PathBuf,
+        /// Candidate effects, comma-separated (default: all part-level effects).
+        #[arg(long)]
+        effects: Option<String>,
+        /// Stated measurement noise of the frequencies, percent (1 sigma; default 0.5).
+        #[arg(long)]
+        noise_pct: Option<f64>,
+        /// Write the diagnosis as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write gap.png and ranking.png into this directory.
+        #[arg(long)]
+        plots: Option<PathBuf>,
+    },
+    /// Withheld-effect benchmark of the part-level diagnosis.
+    DiagnoseBench {
+        /// Number of drawn cases.
+        #[arg(long, default_value_t = 12)]
+        cases: usize,
+        /// Random seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write the cases and the confusion matrix as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Modes at rest of a system (connectors linearized at their working points), with
     /// types and energy shares.
     Modes {
@@ -580,6 +613,19 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             if let Some(p) = json {
                 println!("wrote {}", p.display());
             }
+            Ok(())
+        }
+        Command::Diagnose { model, measured, effects, noise_pct, json, plots } => {
+            let d = crate::diagnosis::diagnose_command(&model, &measured, effects.as_deref(), noise_pct, json.as_deref(), plots.as_deref())?;
+            print!("{}", crate::diagnosis::format_diagnosis(&d));
+            if let Some(p) = json {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
+        Command::DiagnoseBench { cases, seed, json } => {
+            let b = crate::diagnosis::bench::bench_command(cases, seed, json.as_deref())?;
+            print!("{}", crate::diagnosis::bench::format_bench(&b));
             Ok(())
         }
         Command::Mesh { part, out, refine } => {

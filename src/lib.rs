@@ -25,5 +25,6 @@ pub mod study;
 pub mod connectors;
 pub mod dynamics;
 pub mod updating;
+pub mod diagnosis;
 pub mod multibody;
 pub mod report;

@@ -1,0 +1,233 @@
+//! The gap between a model and a measurement, and where it lies: frequency error per paired
+//! mode and per mode family (ovalization split by wave number), MAC per mode and COMAC per
+//! measured point when shapes are measured, damping, mass; a summary and a report in words.
+
+use crate::ema::MeasuredModes;
+use crate::mesh::Mesh;
+use crate::modal::{ModalRequest, run_modal};
+use crate::updating::pairing::{ModelMode, Target, collapse, pair};
+use num_complex::Complex64;
+use serde::Serialize;
+
+/// Model modes of one evaluation (double modes collapsed), its mass and (optionally) the
+/// shapes of the collapsed modes' members.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// Collapsed modes.
+    pub modes: Vec<ModelMode>,
+    /// Model mass (kg).
+    pub mass_kg: f64,
+    /// Elastic mode shapes (full length, 3 per node), only when asked for.
+    pub shapes: Vec<Vec<f64>>,
+}
+
+/// Free-free modes of a mesh up to `fmax_hz`.
+pub fn evaluate(mesh: &Mesh, fmax_hz: f64, keep_shapes: bool) -> anyhow::Result<Evaluation> {
+    let (rep, sh) = run_modal(mesh, &[], &ModalRequest { modes: None, fmax_hz: Some(fmax_hz) }, &|_| {})?;
+    Ok(Evaluation { modes: collapse(&rep.modes), mass_kg: rep.mass_kg, shapes: if keep_shapes { sh.shapes } else { Vec::new() } })
+}
+
+/// The three numbers of a gap.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct GapSummary {
+    /// RMS of the frequency errors, percent.
+    pub frequency_rms_pct: f64,
+    /// Largest |frequency error|, percent.
+    pub frequency_max_pct: f64,
+    /// Mean MAC of the pairs (None without measured shapes).
+    pub mac_mean: Option<f64>,
+}
+
+impl GapSummary {
+    /// Summary of per-mode errors (percent) and MACs.
+    pub fn of(errors_pct: &[f64], macs: &[Option<f64>]) -> Self {
+        let n = errors_pct.len().max(1) as f64;
+        let m: Vec<f64> = macs.iter().flatten().copied().collect();
+        GapSummary {
+            frequency_rms_pct: (errors_pct.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
+            frequency_max_pct: errors_pct.iter().fold(0.0f64, |a, e| a.max(e.abs())),
+            mac_mean: (!m.is_empty()).then(|| m.iter().sum::<f64>() / m.len() as f64),
+        }
+    }
+}
+
+/// One paired mode in the "where" table.
+#[derive(Debug, Clone, Serialize)]
+pub struct WhereRow {
+    /// Measured frequency (Hz).
+    pub measured_hz: f64,
+    /// Paired model frequency (Hz), as computed on the diagnosed mesh.
+    pub model_hz: f64,
+    /// (model - measured)/measured, percent.
+    pub error_pct: f64,
+    /// MAC with the paired model mode (None without measured shapes).
+    pub mac: Option<f64>,
+    /// Family used for pairing.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Order within the family.
+    pub order: usize,
+    /// Circumferential wave number of the model mode.
+    pub wave_number: usize,
+    /// Discretization error estimate of the model frequency, percent (coarse vs refined).
+    pub discretization_pct: f64,
+    /// Error after correcting the model for discretization, percent.
+    pub corrected_error_pct: f64,
+    /// Measured damping ratio (the part model is undamped: this is the damping error).
+    pub damping_ratio_measured: Option<f64>,
+}
+
+/// Frequency gap of one mode family.
+#[derive(Debug, Clone, Serialize)]
+pub struct FamilyGap {
+    /// "bending", "ovalization n=2", "torsion", ...
+    pub family: String,
+    /// Modes in the family.
+    pub modes: usize,
+    /// Mean corrected error, percent.
+    pub mean_error_pct: f64,
+    /// Smallest and largest corrected error, percent.
+    pub range_pct: [f64; 2],
+}
+
+/// Per-family gaps of a where table.
+pub fn families(rows: &[WhereRow]) -> Vec<FamilyGap> {
+    let mut map: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+    for r in rows {
+        let f = if r.kind == "ovalization" { format!("ovalization n={}", r.wave_number) } else { r.kind.clone() };
+        map.entry(f).or_default().push(r.corrected_error_pct);
+    }
+    map.into_iter()
+        .map(|(family, e)| FamilyGap {
+            family,
+            modes: e.len(),
+            mean_error_pct: e.iter().sum::<f64>() / e.len() as f64,
+            range_pct: [e.iter().copied().fold(f64::INFINITY, f64::min), e.iter().copied().fold(f64::NEG_INFINITY, f64::max)],
+        })
+        .collect()
+}
+
+/// Measured shapes mapped to model DOFs: for each measured DOF the model DOF index (nearest
+/// model node, direction) and its sign.
+#[derive(Debug, Clone)]
+pub struct ShapeMap {
+    /// (model DOF, sign) per measured DOF.
+    pub dofs: Vec<(usize, f64)>,
+    /// Measured node id per measured DOF, for COMAC reporting.
+    pub nodes: Vec<i64>,
+}
+
+/// Map measured DOFs to the nearest model nodes; None when the measurement carries no shapes or
+/// no coordinates (measured coordinates are taken in metres).
+pub fn shape_map(meas: &MeasuredModes, mesh: &Mesh) -> Option<ShapeMap> {
+    if meas.dofs.is_empty() || meas.node_coords.is_empty() || meas.modes.iter().all(|m| m.shape.is_empty()) {
+        return None;
+    }
+    let coords: std::collections::HashMap<u64, [f64; 3]> = meas.node_coords.iter().copied().collect();
+    let mut dofs = Vec::new();
+    let mut nodes = Vec::new();
+    for &(node, dir) in &meas.dofs {
+        let p = coords.get(&(node.max(0) as u64))?;
+        let d = dir.unsigned_abs() as usize;
+        if !(1..=3).contains(&d) {
+            return None;
+        }
+        let nearest = (0..mesh.coords.len()).min_by(|&a, &b| {
+            let da: f64 = (0..3).map(|k| (mesh.coords[a][k] - p[k]).powi(2)).sum();
+            let db: f64 = (0..3).map(|k| (mesh.coords[b][k] - p[k]).powi(2)).sum();
+            da.total_cmp(&db)
+        })?;
+        dofs.push((3 * nearest + d - 1, if dir < 0 { -1.0 } else { 1.0 }));
+        nodes.push(node);
+    }
+    Some(ShapeMap { dofs, nodes })
+}
+
+/// Model shape of member `member` at the measured DOFs.
+fn model_at(map: &ShapeMap, shape: &[f64]) -> Vec<Complex64> {
+    map.dofs.iter().map(|&(i, s)| Complex64::new(s * shape.get(i).copied().unwrap_or(0.0), 0.0)).collect()
+}
+
+/// MAC of each pair (best over the members of a collapsed double mode) and COMAC per measured
+/// DOF; None when there are no shapes.
+pub fn shape_correlation(meas: &MeasuredModes, targets: &[Target], idx: &[usize], e: &Evaluation, map: Option<&ShapeMap>) -> (Vec<Option<f64>>, Option<Vec<(i64, f64)>>) {
+    let Some(map) = map else { return (vec![None; targets.len()], None) };
+    if e.shapes.is_empty() {
+        return (vec![None; targets.len()], None);
+    }
+    let mut macs = Vec::new();
+    let mut pairs: Vec<(Vec<Complex64>, Vec<Complex64>)> = Vec::new();
+    for (t, &j) in targets.iter().zip(idx) {
+        let phi = &meas.modes[t.measured].shape;
+        if phi.len() != map.dofs.len() {
+            macs.push(None);
+            continue;
+        }
+        let best = e.modes[j]
+            .members
+            .iter()
+            .filter_map(|&k| e.shapes.get(k))
+            .map(|s| {
+                let b = model_at(map, s);
+                (crate::ema::correlation::mac(phi, &b), b)
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        match best {
+            Some((m, b)) => {
+                macs.push(Some(m));
+                pairs.push((phi.clone(), b));
+            }
+            None => macs.push(None),
+        }
+    }
+    let refs: Vec<(&[Complex64], &[Complex64])> = pairs.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+    let comac = (!refs.is_empty()).then(|| crate::ema::correlation::comac(&refs).into_iter().zip(&map.nodes).map(|(c, &n)| (n, c)).collect());
+    (macs, comac)
+}
+
+/// Pair the targets with an evaluation (error names the measured mode the model cannot supply).
+pub fn pair_with(targets: &[Target], e: &Evaluation) -> anyhow::Result<Vec<usize>> {
+    pair(targets, &e.modes).map_err(|m| anyhow::anyhow!("{m}"))
+}
+
+/// The report in words: where the gap lies.
+pub fn where_in_words(rows: &[WhereRow], fams: &[FamilyGap], noise_pct: f64, mass: Option<(f64, f64)>) -> Vec<String> {
+    let mut s = Vec::new();
+    if rows.is_empty() {
+        return s;
+    }
+    let high = rows.iter().filter(|r| r.corrected_error_pct > 0.0).count();
+    let sign = if high == rows.len() {
+        "every paired mode is high in the model (too stiff or too light: a global parameter is suspect)".to_string()
+    } else if high == 0 {
+        "every paired mode is low in the model (too soft or too heavy: a global parameter is suspect)".to_string()
+    } else {
+        format!("{high} of {} paired modes are high, the rest low (a local or shape-dependent cause is likelier than a global one)", rows.len())
+    };
+    s.push(sign);
+    if let Some(worst) = rows.iter().max_by(|a, b| a.corrected_error_pct.abs().total_cmp(&b.corrected_error_pct.abs())) {
+        s.push(format!(
+            "largest gap: {} #{} at {:.1} Hz, {:+.2} % after the discretization correction ({:+.2} % raw)",
+            worst.kind, worst.order, worst.measured_hz, worst.corrected_error_pct, worst.error_pct
+        ));
+    }
+    if fams.len() > 1 {
+        let mut f: Vec<&FamilyGap> = fams.iter().collect();
+        f.sort_by(|a, b| b.mean_error_pct.abs().total_cmp(&a.mean_error_pct.abs()));
+        let parts: Vec<String> = f.iter().map(|g| format!("{} {:+.2} % ({} mode{})", g.family, g.mean_error_pct, g.modes, if g.modes == 1 { "" } else { "s" })).collect();
+        s.push(format!("by family (mean): {}", parts.join(", ")));
+        let spread = f.first().map(|g| g.mean_error_pct).unwrap_or(0.0) - f.last().map(|g| g.mean_error_pct).unwrap_or(0.0);
+        if spread.abs() > 2.0 * noise_pct {
+            s.push(format!(
+                "the families disagree by {:.2} % (more than twice the {noise_pct} % noise): more than one uniform scaling of E/rho is at work (geometry, mass or a local change)",
+                spread.abs()
+            ));
+        }
+    }
+    let disc = rows.iter().fold(0.0f64, |a, r| a.max(r.discretization_pct.abs()));
+    s.push(format!("discretization error of the model (refined mesh): up to {disc:.2} %; stated measurement noise {noise_pct} %"));
+    if let Some((model, meas)) = mass {
+        s.push(format!("mass: model {model:.5} kg, measured {meas:.5} kg ({:+.2} %)", 100.0 * (model - meas) / meas));
+    }
+    s
+}

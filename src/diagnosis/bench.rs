@@ -19,7 +19,7 @@ pub const BENCH_PART: &str = r#"
 [part]
 kind = "stepped_shaft"
 name = "bench_bit"
-n_circumferential = 16
+n_circumferential = 12
 radial_element_size = 0.004
 axial_element_size = 0.02
 
@@ -178,8 +178,9 @@ fn measure(truth: &super::gap::Evaluation, rng: &mut Rng, noise: f64) -> UpdateM
     UpdateMeasurement { modes: MeasuredModes { modes, dofs: Vec::new(), node_coords: Vec::new() }, mass_kg: Some(truth.mass_kg * (1.0 + 0.002 * rng.normal())), weights: None }
 }
 
-/// Run `cases` cases from `seed`; `progress` receives a line per case.
-pub fn run_bench(cases: usize, seed: u64, progress: &dyn Fn(&str)) -> anyhow::Result<BenchResult> {
+/// Run `cases` cases from `seed`; `progress` receives a line per case; the JSON (when asked)
+/// is rewritten after every case so an interrupted run keeps its cases.
+pub fn run_bench(cases: usize, seed: u64, progress: &dyn Fn(&str), json: Option<&Path>) -> anyhow::Result<BenchResult> {
     let def: PartDefinition = parse_part_toml(BENCH_PART, Path::new("bench_part.toml"))?;
     let mut fine_def = def.clone();
     fine_def.refinement = def.refinement + 1;
@@ -234,16 +235,21 @@ pub fn run_bench(cases: usize, seed: u64, progress: &dyn Fn(&str)) -> anyhow::Re
             seconds: t0.elapsed().as_secs_f64(),
         };
         progress(&format!(
-            "case {c:>3}: truth {:<22} diagnosed {:<34} {} gap {:.2} % shrink {:.0} %{} ({:.1} s)",
+            "case {c:>3}: truth {:<22} diagnosed {:<34} {} gap {:.2} % shrink {:.0} %{} ({:.1} s, {} evaluations)",
             r.truth,
             r.diagnosed,
             if r.right_effect { "RIGHT" } else { "wrong" },
             r.gap_before_rms_pct,
             r.shrink_pct,
             r.location_error_m.map(|z| format!(" dz {:.1} mm", 1e3 * z)).unwrap_or_default(),
-            r.seconds
+            r.seconds,
+            d.evaluations
         ));
         out.push(r);
+        if let Some(j) = json {
+            let text = serde_json::to_string_pretty(&score(out.clone(), seed))?;
+            crate::atomic_write::write_atomic(j, text.as_bytes()).with_context(|| format!("writing {}", j.display()))?;
+        }
     }
     Ok(score(out, seed))
 }
@@ -298,10 +304,5 @@ pub fn bench_command(cases: usize, seed: u64, json: Option<&Path>) -> anyhow::Re
     if cases == 0 {
         return Err(crate::error::InputError::Entity("--cases 0: need at least one case".into()).into());
     }
-    let b = run_bench(cases, seed, &|l| eprintln!("{l}"))?;
-    if let Some(j) = json {
-        let text = serde_json::to_string_pretty(&b)?;
-        crate::atomic_write::write_atomic(j, text.as_bytes()).with_context(|| format!("writing {}", j.display()))?;
-    }
-    Ok(b)
+    run_bench(cases, seed, &|l| eprintln!("{l}"), json)
 }

@@ -120,11 +120,13 @@ pub struct FitOptions {
     pub max_iterations: usize,
     /// Screening positions for a local effect.
     pub scan_points: usize,
+    /// A start whose fit reaches this chi-square ends the search over further starts.
+    pub good_enough_chi2: f64,
 }
 
 impl Default for FitOptions {
     fn default() -> Self {
-        FitOptions { max_iterations: 8, scan_points: 9 }
+        FitOptions { max_iterations: 8, scan_points: 9, good_enough_chi2: 0.0 }
     }
 }
 
@@ -180,8 +182,12 @@ pub fn fit(p: &Problem, effects: &[EffectKind], start: Option<&[Vec<f64>]>, acti
     for x0 in starts {
         match fit_from(p, effects, &layout, &x0, active, opts) {
             Ok(f) => {
+                let done = f.chi2 <= opts.good_enough_chi2;
                 if best.as_ref().is_none_or(|b| f.chi2 < b.chi2) {
                     best = Some(f);
+                }
+                if done {
+                    break;
                 }
             }
             Err(e) => last_err = Some(e),

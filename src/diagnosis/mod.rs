@@ -319,9 +319,10 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     let mut notes = Vec::new();
     let none_entry = RankEntry { effects: vec![], gap_after: gap_before, score: ranking::score(chi0, n, 0), chi2: chi0, parameters: vec![] };
     let mut ranking_list = vec![(none_entry, None::<usize>)];
+    let fit_opts = FitOptions { good_enough_chi2: threshold, ..opts.fit.clone() };
     if chi0 > threshold {
         for &e in &opts.effects {
-            match fit::fit(&prob, &[e], None, None, &opts.fit) {
+            match fit::fit(&prob, &[e], None, None, &fit_opts) {
                 Ok(f) => {
                     log(format!("{}: chi2 {:.2}", e.name(), f.chi2));
                     fits.push(f)
@@ -331,7 +332,11 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         }
         let mut singles: Vec<usize> = (0..fits.len()).collect();
         singles.sort_by(|&a, &b| fits[a].chi2.total_cmp(&fits[b].chi2));
-        let top: Vec<usize> = singles.iter().copied().take(opts.pairs_from_top.max(2)).collect();
+        // A pair can only beat a single effect that reaches the noise by a hair (it pays ln n
+        // per extra parameter): pairs are tried only when no single effect explains the gap.
+        let best_single = singles.first().map(|&i| fits[i].chi2).unwrap_or(f64::INFINITY);
+        let n_top = if best_single <= threshold { 0 } else { opts.pairs_from_top.max(2) };
+        let top: Vec<usize> = singles.iter().copied().take(n_top).collect();
         let mut pair_sets = Vec::new();
         for a in 0..top.len() {
             for b in a + 1..top.len() {
@@ -345,7 +350,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         for set in pair_sets {
             let effs: Vec<EffectKind> = set.iter().map(|x| x.0).collect();
             let start: Vec<Vec<f64>> = set.iter().map(|x| x.1.clone()).collect();
-            match fit::fit(&prob, &effs, Some(&start), None, &opts.fit) {
+            match fit::fit(&prob, &effs, Some(&start), None, &fit_opts) {
                 Ok(f) => {
                     log(format!("{}: chi2 {:.2}", label(&effs), f.chi2));
                     fits.push(f)

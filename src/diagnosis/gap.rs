@@ -197,7 +197,9 @@ pub fn where_in_words(rows: &[WhereRow], fams: &[FamilyGap], noise_pct: f64, mas
         return s;
     }
     let high = rows.iter().filter(|r| r.corrected_error_pct > 0.0).count();
-    let sign = if high == rows.len() {
+    let sign = if rows.iter().all(|r| r.corrected_error_pct.abs() <= 2.0 * noise_pct) {
+        format!("every paired mode is within twice the stated noise ({noise_pct} %) of the measurement")
+    } else if high == rows.len() {
         "every paired mode is high in the model (too stiff or too light: a global parameter is suspect)".to_string()
     } else if high == 0 {
         "every paired mode is low in the model (too soft or too heavy: a global parameter is suspect)".to_string()

@@ -56,6 +56,15 @@ fn added_mass_is_found_at_its_place() {
     let loc = &d.diagnosis.effects[0].location["xyz_m"];
     assert!((loc[2].as_f64().unwrap() - zf).abs() < 1e-12);
     assert!(d.diagnosis.shrink_pct >= 80.0, "shrink {} %", d.diagnosis.shrink_pct);
+    // Plots and the inputs for a CLI run (target/test-output/diagnosis).
+    let out = crate_path("target/test-output/diagnosis");
+    rotorcms::diagnosis::plots::write_plots(&d, &out).unwrap();
+    for f in ["gap.png", "ranking.png"] {
+        let n = std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(n > 1000, "{f}: {n} bytes");
+    }
+    std::fs::write(out.join("bench_bit.toml"), BENCH_PART).unwrap();
+    std::fs::write(out.join("added_mass_measured.toml"), rotorcms::updating::measured::measurement_toml(&meas)).unwrap();
 }
 
 #[test]

@@ -72,6 +72,10 @@ pub struct EffectReport {
     pub uncertainty: serde_json::Map<String, Value>,
     /// Where: `{"xyz_m": [..]}`, `{"z_range_m": [a, b]}` or `{"part": name}` for global ones.
     pub location: Value,
+    /// For a local effect: the mirrored position along the part when it fits about as well
+    /// (chi-square within 4): frequencies of a nearly symmetric part cannot tell the two apart.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alternative_location: Option<Value>,
 }
 
 /// The chosen effects and the gap after adding them.
@@ -233,7 +237,7 @@ fn effect_params(ctx: &PartContext, e: EffectKind, v: &[f64], s: &[Option<f64>])
         }
     };
     let _ = part;
-    EffectReport { name: e.name().into(), parameters: p, uncertainty: u, location }
+    EffectReport { name: e.name().into(), parameters: p, uncertainty: u, location, alternative_location: None }
 }
 
 fn label(effects: &[EffectKind]) -> String {
@@ -414,10 +418,43 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
             }
         }
     }
+    // Mirror check of a local winner: refit from the position mirrored about the part centre.
+    let mut alternative: Option<(usize, Vec<f64>)> = None;
+    if let Some(w) = winner
+        && let Some(li) = fits[w].effects.iter().position(|e| e.is_local())
+    {
+        let mut start = fits[w].values.clone();
+        let z = start[li][1];
+        let zm = ctx.z_min + ctx.z_max - z;
+        if (zm - z).abs() > ctx.band_width() {
+            start[li][1] = zm;
+            if let Ok(g) = fit::fit(&prob, &fits[w].effects, Some(&start), None, &fit_opts)
+                && (g.values[li][1] - z).abs() > ctx.band_width()
+            {
+                if g.chi2 < fits[w].chi2 {
+                    notes.push(format!("the mirrored position z = {:.4} m fits better than the first (chi2 {:.2} < {:.2})", g.values[li][1], g.chi2, fits[w].chi2));
+                    let old = fits[w].values[li].clone();
+                    let old_chi = fits[w].chi2;
+                    let gchi = g.chi2;
+                    fits[w] = g;
+                    if old_chi < gchi + 4.0 {
+                        alternative = Some((li, old));
+                    }
+                } else if g.chi2 < fits[w].chi2 + 4.0 {
+                    alternative = Some((li, g.values[li].clone()));
+                }
+            }
+        }
+    }
     let (effects, gap_after, errors_after) = match winner {
         Some(w) => {
             let f = &fits[w];
-            let eff: Vec<EffectReport> = f.effects.iter().zip(&f.values).zip(&f.std).map(|((&e, v), s)| effect_params(ctx, e, v, s)).collect();
+            let mut eff: Vec<EffectReport> = f.effects.iter().zip(&f.values).zip(&f.std).map(|((&e, v), s)| effect_params(ctx, e, v, s)).collect();
+            if let Some((li, v)) = &alternative {
+                let alt = effect_params(ctx, f.effects[*li], v, &[]);
+                notes.push(format!("{}: the mirrored location {} fits about as well (frequencies of a nearly symmetric part cannot tell them apart)", f.effects[*li].name(), alt.location));
+                eff[*li].alternative_location = Some(alt.location);
+            }
             (eff, GapSummary::of(&f.errors_pct, &vec![None; f.errors_pct.len()]), f.errors_pct.clone())
         }
         None => (Vec::new(), gap_before, err0.clone()),

@@ -260,17 +260,6 @@ fn short(s: &str, n: usize) -> String {
     if s.chars().count() <= n { s.to_string() } else { format!("...{}", s.chars().rev().take(n - 3).collect::<Vec<_>>().into_iter().rev().collect::<String>()) }
 }
 
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(23, 190, 207),
-];
-
 /// `campbell_variants.png`: the forward-whirl branches of several variants' Campbell diagrams
 /// in one chart (a colour per variant), the order lines (grey), the operating range (band)
 /// and each variant's forward critical speeds (rings).
@@ -302,7 +291,7 @@ pub fn plot_campbell_overlay(curves: &[(String, crate::system::linear::Campbell)
             c.draw_series(std::iter::once(Text::new(l.clone(), (end.0 * 0.97, end.1 * 0.97), (FONT, 13).into_font().color(&RGBColor(90, 90, 90)))))?;
         }
         for (vi, (lab, cd)) in curves.iter().enumerate() {
-            let col = PALETTE[vi % PALETTE.len()];
+            let col = crate::plot::signal_plots::palette(vi);
             let mut legend_done = false;
             for m in &cd.modes {
                 // Forward-whirl stretches only: the branches a forward critical speed is read on.

@@ -1,7 +1,7 @@
 //! Reusable sparse symmetric factorizations (faer supernodal LLT / LDLT / intranode LBLT)
 //! with inertia, and the shifted matrix `K - sigma M` on the union pattern.
 //!
-//! The symbolic analysis (AMD ordering + supernodal structure) is done once per pattern
+//! The symbolic analysis (AMD ordering, hubs last: [`super::ordering`], + supernodal structure) is done once per pattern
 //! ([`SymbolicFactor`]) and shared by any number of numeric factorizations ([`SymFactor`]),
 //! e.g. for several shifts or after a parameter change that keeps the pattern.
 //! Only the lower triangle of the input matrices is read.
@@ -41,7 +41,9 @@ impl SymbolicFactor {
         if pattern.nrows() != pattern.ncols() {
             bail!("symbolic factorization: matrix is {}x{}, not square", pattern.nrows(), pattern.ncols());
         }
+        let (amd_params, _hubs) = super::ordering::amd_control(pattern);
         let params = CholeskySymbolicParams {
+            amd_params,
             // Always supernodal: dense kernels are much faster for 3D FE matrices, and
             // the inertia extraction relies on the supernodal layout.
             supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,

@@ -5,6 +5,7 @@ pub mod dense;
 pub mod factor;
 pub mod spmm;
 pub mod lanczos;
+pub mod ordering;
 pub mod testproblems;
 
 pub use dense::dense_generalized;

@@ -21,6 +21,7 @@ use nalgebra::{Matrix3, Matrix6, Vector3};
 
 pub mod bearing;
 pub mod chuck;
+pub mod chuck_contact;
 pub mod contact;
 pub mod drag;
 pub mod hertz;

@@ -225,6 +225,9 @@ pub struct SystemModel {
     /// Laws and attachment kinematics of the connectors that have them (all but
     /// `surface_tie` and `belt`), for the nonlinear time integration.
     pub placements: Vec<ConnectorPlacement>,
+    /// Node-to-surface contacts between retained interface nodes (`chuck_contact`), for the
+    /// nonlinear analyses (their linearization is in `connectors`).
+    pub contacts: Vec<NodeContactSet>,
     /// Sensors.
     pub sensors: Vec<Sensor>,
     /// Point masses.
@@ -517,6 +520,7 @@ impl SystemModel {
             rigid,
             connectors: Vec::new(),
             placements: Vec::new(),
+            contacts: Vec::new(),
             sensors: Vec::new(),
             point_masses: Vec::new(),
             reference,
@@ -525,13 +529,15 @@ impl SystemModel {
             variant: variant.clone(),
         };
         let mut placed = Vec::new();
+        let mut contacts = Vec::new();
         for t in &spec.connectors {
-            if let Some(mut c) = model.build_connector(t, &names, &mut placed)? {
+            if let Some(mut c) = model.build_connector(t, &names, &mut placed, &mut contacts)? {
                 c.variants = t.get("variants").and_then(|v| v.as_array()).map(|a| a.iter().filter_map(|x| x.as_str().map(str::to_string)).collect()).unwrap_or_default();
                 model.connectors.push(c);
             }
         }
         model.placements = placed;
+        model.contacts = contacts;
         {
             let mut seen = std::collections::HashSet::new();
             for t in &spec.connectors {
@@ -621,7 +627,7 @@ impl SystemModel {
                     self.file_err(format!("{who}: {field} refers to unknown interface '{iname}' of part '{body}' (it has {known:?})"))
                 })?;
                 if i.kind == CouplingKind::Nodes {
-                    return Err(self.file_err(format!("{who}: {field} '{s}' is a `nodes` interface; only `surface_tie` connects those")));
+                    return Err(self.file_err(format!("{who}: {field} '{s}' is a `nodes` interface; only `surface_tie` and `chuck_contact` connect those")));
                 }
                 let o = part.offset;
                 let d = &i.dofs;
@@ -658,7 +664,7 @@ impl SystemModel {
         }
     }
 
-    fn build_connector(&self, t: &toml::Table, names: &HashMap<String, BodyRef>, placed: &mut Vec<ConnectorPlacement>) -> anyhow::Result<Option<LinearElement>> {
+    fn build_connector(&self, t: &toml::Table, names: &HashMap<String, BodyRef>, placed: &mut Vec<ConnectorPlacement>, contacts: &mut Vec<NodeContactSet>) -> anyhow::Result<Option<LinearElement>> {
         const COMMON: [&str; 15] = ["name", "a", "b", "at", "axis", "x_axis", "variants", "linearize", "amplitude", "working_du", "working_dtheta", "static_load", "b_more", "law", "nonlinear"];
         let name = t.get("name").and_then(|v| v.as_str()).unwrap_or("?").to_string();
         let who = format!("connector '{name}'");
@@ -673,8 +679,9 @@ impl SystemModel {
         }
         let common: ConnectorCommon = common_t.try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
         let law = law_t.get("law").and_then(|v| v.as_str()).ok_or_else(|| self.file_err(format!("{who}: missing field `law`")))?.to_string();
-        let a = self.attachment(&common.a, names, &who, "a").or_else(|e| if law == "surface_tie" { Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() }) } else { Err(e) })?;
-        let b = self.attachment(&common.b, names, &who, "b").or_else(|e| if law == "surface_tie" { Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() }) } else { Err(e) })?;
+        let on_nodes = law == "surface_tie" || law == "chuck_contact";
+        let a = self.attachment(&common.a, names, &who, "a").or_else(|e| if on_nodes { Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() }) } else { Err(e) })?;
+        let b = self.attachment(&common.b, names, &who, "b").or_else(|e| if on_nodes { Ok(Attachment { body: BodyRef::Ground, dofs: None, node: Vector3::zeros() }) } else { Err(e) })?;
         if law == "surface_tie" {
             return self.surface_tie(&common, &law_t, names, &who).map(Some);
         }
@@ -688,7 +695,9 @@ impl SystemModel {
         let axis = match common.axis {
             Some(x) => unit(x, &self.file, &format!("{who}: axis"))?,
             None => {
-                let fr = match b.body {
+                // A contact on node interfaces: the frame of b's part.
+                let bb = if on_nodes { common.b.split_once('.').and_then(|(p, _)| names.get(p).copied()).unwrap_or(BodyRef::Ground) } else { b.body };
+                let fr = match bb {
                     BodyRef::Part(p) => self.parts[p].frame,
                     BodyRef::Rigid(r) => self.rigid[r].frame,
                     BodyRef::Ground => None,
@@ -711,6 +720,11 @@ impl SystemModel {
             None => None,
         };
         let rc = frame_from_axis(axis, xh);
+        if law == "chuck_contact" {
+            let (el, set) = self.chuck_contact(&common, &law_t, names, &who, &rc)?;
+            contacts.push(set);
+            return Ok(Some(el));
+        }
         let place = |l: PlacedLaw| ConnectorPlacement { name: name.clone(), law_name: law.clone(), law: l, a, b, at, rc, nonlinear: common.nonlinear };
         let (k6, c6) = match law.as_str() {
             "linear" | "tie" => {
@@ -748,7 +762,7 @@ impl SystemModel {
                 let cs: ConnectorSpec = law_t.clone().try_into().map_err(|e: toml::de::Error| {
                     // The nonlinear laws' list lacks the system-level ones: name them too.
                     if e.message().contains("unknown variant") {
-                        self.file_err(format!("{who}: law: {}, or `linear`, `tie`, `surface_tie`", e.message()))
+                        self.file_err(format!("{who}: law: {}, or `linear`, `tie`, `surface_tie`, `chuck_contact`", e.message()))
                     } else {
                         self.file_err(format!("{who}: {}", e.message()))
                     }
@@ -777,7 +791,7 @@ impl SystemModel {
                         c[(5, 5)] = p.c_torsion;
                         (k, c)
                     }
-                    ConnectorSpec::Contact(_) => return Err(self.file_err(format!("{who}: law 'contact' acts on single nodes; for linear analyses use law = \"surface_tie\""))),
+                    ConnectorSpec::Contact(_) => return Err(self.file_err(format!("{who}: law 'contact' acts on single nodes; between node interfaces use law = \"chuck_contact\" (or \"surface_tie\" for a linear tie)"))),
                     _ => conn.linearize(&at_state, mode),
                 };
                 if let ConnectorSpec::Belt(p) = &cs {
@@ -865,49 +879,44 @@ impl SystemModel {
         if !(max_distance.is_finite() && max_distance > 0.0) {
             return Err(self.file_err(format!("{who}: max_distance {max_distance} must be > 0 m")));
         }
-        let nodes_of = |s: &str, field: &str| -> anyhow::Result<Vec<(Vector3<f64>, [usize; 3])>> {
-            let (body, iname) = s.split_once('.').ok_or_else(|| self.file_err(format!("{who}: {field} '{s}' must be 'part.interface'")))?;
-            let Some(BodyRef::Part(p)) = names.get(body) else {
-                return Err(self.file_err(format!("{who}: {field} '{s}' refers to unknown part '{body}'")));
-            };
-            let part = &self.parts[*p];
-            let i = part.se.interfaces.iter().find(|i| i.name.eq_ignore_ascii_case(iname)).ok_or_else(|| self.file_err(format!("{who}: {field} refers to unknown interface '{iname}' of part '{body}'")))?;
-            if i.kind != CouplingKind::Nodes {
-                return Err(self.file_err(format!("{who}: {field} '{s}' must be a `nodes` interface")));
-            }
-            Ok(i.nodes.iter().enumerate().map(|(k, &n)| {
-                let o = part.offset;
-                (part.to_system(part.mesh.coords[n]), [o + i.dofs[3 * k], o + i.dofs[3 * k + 1], o + i.dofs[3 * k + 2]])
-            }).collect())
+        let (pairs, _) = self.surface_pairs(common, names, who, max_distance)?;
+        Ok(self.tie_element(&common.name, "surface_tie", &pairs, stiffness))
+    }
+
+    /// The `nodes` interface named `s` ("part.interface"): per node its system position and
+    /// the system DOFs of its translations.
+    fn node_interface(&self, s: &str, names: &HashMap<String, BodyRef>, who: &str, field: &str) -> anyhow::Result<(usize, Vec<(Vector3<f64>, [usize; 3])>)> {
+        let (body, iname) = s.split_once('.').ok_or_else(|| self.file_err(format!("{who}: {field} '{s}' must be 'part.interface'")))?;
+        let Some(BodyRef::Part(p)) = names.get(body) else {
+            return Err(self.file_err(format!("{who}: {field} '{s}' refers to unknown part '{body}'")));
         };
-        let a = nodes_of(&common.a, "a")?;
-        let mut b = nodes_of(&common.b, "b")?;
-        for s in &common.b_more {
-            b.extend(nodes_of(s, "b_more")?);
+        let part = &self.parts[*p];
+        let i = part.se.interfaces.iter().find(|i| i.name.eq_ignore_ascii_case(iname)).ok_or_else(|| self.file_err(format!("{who}: {field} refers to unknown interface '{iname}' of part '{body}'")))?;
+        if i.kind != CouplingKind::Nodes {
+            return Err(self.file_err(format!("{who}: {field} '{s}' must be a `nodes` interface")));
         }
-        // Each node of a is tied to the point of b's surface nearest to it, interpolated from
-        // the closest nodes of b with weights that reproduce constant and linear fields in the
-        // local tangent plane. A spring between the node and that interpolated point is then
-        // free of any rigid-body motion (a node-to-node spring across a gap is not: it would
-        // resist rigid rotation of the whole machine).
+        Ok((*p, i.nodes.iter().enumerate().map(|(k, &n)| {
+            let o = part.offset;
+            (part.to_system(part.mesh.coords[n]), [o + i.dofs[3 * k], o + i.dofs[3 * k + 1], o + i.dofs[3 * k + 2]])
+        }).collect()))
+    }
+
+    /// Pairs each node of `a` with the point of `b`'s (and `b_more`'s) surface nearest to it,
+    /// interpolated from the closest nodes of b with weights that reproduce constant and
+    /// linear fields in the local tangent plane, plus the patch's least-squares rotation times
+    /// the gap, so the relative displacement r = u_a - sum_i B_i u_i is zero for any rigid
+    /// motion (a node-to-node spring across a gap is not: it would resist rigid rotation of the
+    /// whole machine). Nodes farther than `max_distance` from b get no pair. Returns the pairs
+    /// and the number of nodes of a.
+    fn surface_pairs(&self, common: &ConnectorCommon, names: &HashMap<String, BodyRef>, who: &str, max_distance: f64) -> anyhow::Result<(Vec<SurfacePair>, usize)> {
+        let (_, a) = self.node_interface(&common.a, names, who, "a")?;
+        let (pb, mut b) = self.node_interface(&common.b, names, who, "b")?;
+        for s in &common.b_more {
+            b.extend(self.node_interface(s, names, who, "b_more")?.1);
+        }
+        let b_centroid = self.parts[pb].mesh.coords.iter().map(|x| self.parts[pb].to_system(*x)).sum::<Vector3<f64>>() / self.parts[pb].mesh.coords.len().max(1) as f64;
         const NEAR: usize = 6;
-        let mut idx: HashMap<usize, usize> = HashMap::new();
-        let mut dofs: Vec<usize> = Vec::new();
-        // Per tied node: blocks (first local DOF of a 3-group, 3x3 coefficient) of the relative
-        // displacement r = u_a - sum_i B_i u_i.
-        let mut rows: Vec<Vec<(usize, Matrix3<f64>)>> = Vec::new();
-        let mut slot3 = |d: [usize; 3], dofs: &mut Vec<usize>| -> usize {
-            let next = idx.len();
-            let first = *idx.entry(d[0]).or_insert_with(|| {
-                dofs.extend_from_slice(&d);
-                next
-            });
-            if first == next {
-                idx.insert(d[1], next + 1);
-                idx.insert(d[2], next + 2);
-            }
-            first
-        };
+        let mut pairs = Vec::new();
         for (xa, da) in &a {
             let mut near: Vec<(f64, usize)> = b.iter().enumerate().map(|(i, (xb, _))| ((xb - xa).norm(), i)).collect();
             near.sort_by(|x, y| x.0.total_cmp(&y.0));
@@ -916,7 +925,7 @@ impl SystemModel {
                 continue;
             }
             let pts: Vec<Vector3<f64>> = near.iter().map(|&(_, i)| b[i].0).collect();
-            let Some((w, _)) = surface_weights(xa, &pts) else { continue };
+            let Some((w, _, normal)) = surface_weights(xa, &pts) else { continue };
             // The point the weights actually interpolate (exactly, also on a curved patch).
             let xp: Vector3<f64> = pts.iter().zip(&w).map(|(p, wi)| p * *wi).sum();
             // Rotation of the patch from its nodes (least squares), so the gap g = x_a - x_p
@@ -930,18 +939,43 @@ impl SystemModel {
             let Some(ainv) = am.try_inverse() else { continue };
             let g = xa - xp;
             let sg = skew(&g);
-            let mut row = vec![(slot3(*da, &mut dofs), Matrix3::identity())];
+            let mut blocks = vec![(*da, Matrix3::identity())];
             for (j, &(_, i)) in near.iter().enumerate() {
                 let ci = ainv * skew(&(pts[j] - c));
                 let bi = Matrix3::identity() * w[j] - sg * ci;
-                row.push((slot3(b[i].1, &mut dofs), -bi));
+                blocks.push((b[i].1, -bi));
             }
-            rows.push(row);
+            // Normal towards the node (towards the interior side of a zero gap: away from b's
+            // part centroid).
+            let mut n = normal;
+            let side = n.dot(&g);
+            if side < 0.0 || (side.abs() < 1e-9 && n.dot(&(xp - b_centroid)) < 0.0) {
+                n = -n;
+            }
+            // The node faces the patch when its in-plane offset from the nearest b node is
+            // within the patch's extent (not beyond the rim of the surface).
+            let d0 = xa - pts[0];
+            let inplane = (d0 - n * n.dot(&d0)).norm();
+            let extent = pts.iter().map(|p| (p - pts[0]).norm()).fold(0.0f64, f64::max);
+            pairs.push(SurfacePair { xa: *xa, blocks, xp, normal: n, gap: n.dot(&g), faces_patch: inplane <= 0.6 * extent });
         }
-        let tied = rows.len();
-        if tied == 0 {
+        if pairs.is_empty() {
             return Err(self.file_err(format!("{who}: no node of '{}' lies within max_distance {max_distance} m of '{}'", common.a, common.b)));
         }
+        Ok((pairs, a.len()))
+    }
+
+    /// Linear element tying every pair with `stiffness` in all three directions.
+    fn tie_element(&self, name: &str, law: &str, pairs: &[SurfacePair], stiffness: f64) -> LinearElement {
+        let mut idx: HashMap<usize, usize> = HashMap::new();
+        let mut dofs: Vec<usize> = Vec::new();
+        let mut slot3 = |d: [usize; 3], dofs: &mut Vec<usize>| -> usize {
+            *idx.entry(d[0]).or_insert_with(|| {
+                dofs.extend_from_slice(&d);
+                dofs.len() - 3
+            })
+        };
+        let rows: Vec<Vec<(usize, Matrix3<f64>)>> = pairs.iter().map(|p| p.blocks.iter().map(|(d, m)| (slot3(*d, &mut dofs), *m)).collect()).collect();
         let n = dofs.len();
         let mut k = faer::Mat::<f64>::zeros(n, n);
         for row in &rows {
@@ -956,16 +990,103 @@ impl SystemModel {
                 }
             }
         }
-        let npairs = tied;
-        let at = a.iter().map(|p| p.0).sum::<Vector3<f64>>() / a.len() as f64;
-        Ok(LinearElement { name: common.name.clone(), law: format!("surface_tie ({npairs} of {} nodes tied)", a.len()), dofs, k, c: faer::Mat::zeros(n, n), at, variants: Vec::new() })
+        let at = pairs.iter().map(|p| p.xa).sum::<Vector3<f64>>() / pairs.len().max(1) as f64;
+        LinearElement { name: name.into(), law: format!("{law} ({} node pairs)", pairs.len()), dofs, k, c: faer::Mat::zeros(n, n), at, variants: Vec::new() }
     }
+
+    /// `law = "chuck_contact"`: the surface pairs of [`Self::surface_pairs`] as node-to-surface
+    /// friction contacts (those facing the chuck surface), plus the preloaded seat pairs of the
+    /// pins; linearized (closed, sticking) as the `surface_tie` of all pairs with `k_normal`.
+    fn chuck_contact(&self, common: &ConnectorCommon, law_t: &toml::Table, names: &HashMap<String, BodyRef>, who: &str, rc: &Matrix3<f64>) -> anyhow::Result<(LinearElement, NodeContactSet)> {
+        use crate::connectors::chuck_contact::{ChuckContactParams, PairLaw};
+        let p: ChuckContactParams = law_t.clone().try_into().map_err(|e: toml::de::Error| self.file_err(format!("{who}: {}", e.message())))?;
+        p.validate(&common.name).map_err(|e| self.file_err(e))?;
+        let (pairs, n_a) = self.surface_pairs(common, names, who, p.max_distance)?;
+        let el = self.tie_element(&common.name, "chuck_contact, linearized closed and sticking", &pairs, p.k_normal);
+        let e = rc.column(2).into_owned();
+        let mut placed = Vec::new();
+        for sp in pairs.iter().filter(|s| s.faces_patch) {
+            let g0 = p.clearance.unwrap_or(sp.gap);
+            let law = PairLaw::surface(&common.name, &p, sp.normal, g0).map_err(|e| self.file_err(e))?;
+            placed.push(ContactPair { blocks: sp.blocks.clone(), law, node: sp.xa });
+        }
+        // Seat pairs: pin nodes (farther than seat_radius from the axis through the pairs'
+        // centroid) at the seat end (largest coordinate along e).
+        let mut seats = 0;
+        if let Some(rs) = p.seat_radius {
+            let c = pairs.iter().map(|s| s.xa).sum::<Vector3<f64>>() / pairs.len() as f64;
+            let radial = |x: &Vector3<f64>| {
+                let d = x - c;
+                (d - e * e.dot(&d)).norm()
+            };
+            let pins: Vec<&SurfacePair> = pairs.iter().filter(|s| radial(&s.xa) > rs).collect();
+            if pins.is_empty() {
+                return Err(self.file_err(format!("{who}: seat_radius {rs} m: no node of '{}' lies farther than that from the axis", common.a)));
+            }
+            let zmax = pins.iter().map(|s| e.dot(&s.xa)).fold(f64::NEG_INFINITY, f64::max);
+            let seat: Vec<&&SurfacePair> = pins.iter().filter(|s| e.dot(&s.xa) > zmax - 1e-6).collect();
+            seats = seat.len();
+            let (f0, kc) = (p.preload / seats as f64, p.k_clamp / seats as f64);
+            for sp in seat {
+                let law = PairLaw::seat(&common.name, &p, e, f0, kc).map_err(|e| self.file_err(e))?;
+                placed.push(ContactPair { blocks: sp.blocks.clone(), law, node: sp.xa });
+            }
+        }
+        Ok((el, NodeContactSet { name: common.name.clone(), params: p, pairs: placed, seat_pairs: seats, a_nodes: n_a, nonlinear: common.nonlinear }))
+    }
+}
+
+/// A node of one interface paired with the nearest point of another's surface.
+#[derive(Debug, Clone)]
+struct SurfacePair {
+    /// Node position (system coordinates).
+    xa: Vector3<f64>,
+    /// (first system DOF of a translation triple, coefficient): r = sum C u; the node first.
+    blocks: Vec<([usize; 3], Matrix3<f64>)>,
+    /// The surface point (unused beyond the gap; kept for diagnosis).
+    #[allow(dead_code)]
+    xp: Vector3<f64>,
+    /// Unit normal of the surface patch, towards the node.
+    normal: Vector3<f64>,
+    /// Gap n . (x_a - x_p) (m).
+    gap: f64,
+    /// The node faces the patch (not beyond the rim of the surface).
+    faces_patch: bool,
+}
+
+/// One node pair of a [`NodeContactSet`].
+#[derive(Debug, Clone)]
+pub struct ContactPair {
+    /// Relative displacement du = u_node - u_surface = sum_k C_k u[dofs_k] (system axes).
+    pub blocks: Vec<([usize; 3], Matrix3<f64>)>,
+    /// Its law.
+    pub law: crate::connectors::chuck_contact::PairLaw,
+    /// Node position (system coordinates).
+    pub node: Vector3<f64>,
+}
+
+/// A node-to-surface contact between retained interface nodes (`law = "chuck_contact"`),
+/// evaluated pair by pair in the nonlinear analyses.
+#[derive(Debug, Clone)]
+pub struct NodeContactSet {
+    /// Connector name.
+    pub name: String,
+    /// Parameters.
+    pub params: crate::connectors::chuck_contact::ChuckContactParams,
+    /// The pairs (surface pairs, then seat pairs).
+    pub pairs: Vec<ContactPair>,
+    /// Number of seat pairs.
+    pub seat_pairs: usize,
+    /// Nodes of the `a` interface.
+    pub a_nodes: usize,
+    /// Marked `nonlinear = true`.
+    pub nonlinear: bool,
 }
 
 /// Weights w (sum 1) of the points `p` whose combination is the projection x_p of `x` on
 /// their best-fit plane, with the smallest weighted norm sum w_i^2 d_i^2 (near points
-/// dominate); returns (w, x_p).
-fn surface_weights(x: &Vector3<f64>, p: &[Vector3<f64>]) -> Option<(Vec<f64>, Vector3<f64>)> {
+/// dominate); returns (w, x_p, unit normal of the plane).
+fn surface_weights(x: &Vector3<f64>, p: &[Vector3<f64>]) -> Option<(Vec<f64>, Vector3<f64>, Vector3<f64>)> {
     let m = p.len();
     if m < 3 {
         return None;
@@ -996,7 +1117,7 @@ fn surface_weights(x: &Vector3<f64>, p: &[Vector3<f64>]) -> Option<(Vec<f64>, Ve
     let y = g.lu().solve(&bvec)?;
     let w = as_.transpose() * y;
     let xp = c + t1 * (x - c).dot(&t1) + t2 * (x - c).dot(&t2);
-    Some((w.iter().copied().collect(), xp))
+    Some((w.iter().copied().collect(), xp, t1.cross(&t2).normalize()))
 }
 
 /// Working point of a connector under a static preload on body A: Newton on du.

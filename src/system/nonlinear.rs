@@ -96,6 +96,62 @@ struct NlConnector {
     last_state: crate::connectors::ConnectorStateFlags,
 }
 
+/// One node pair of a contact set on the basis.
+struct NlPair {
+    law: crate::connectors::chuck_contact::PairLaw,
+    /// du = l z: three rows of length m.
+    l: [Vec<f64>; 3],
+    node: Vector3<f64>,
+    /// |force| of the last evaluation (N).
+    last_force: f64,
+    last_state: crate::connectors::ConnectorStateFlags,
+}
+
+/// A node-to-surface contact set (`chuck_contact`) evaluated pair by pair.
+struct NlContact {
+    name: String,
+    pairs: Vec<NlPair>,
+    /// Generalized load of the last evaluation.
+    last_load: Vec<f64>,
+}
+
+impl NlContact {
+    fn rel(p: &NlPair, z: &[f64], zd: &[f64]) -> RelativeState {
+        let mut du = Vector3::zeros();
+        let mut v = Vector3::zeros();
+        for r in 0..3 {
+            let row = &p.l[r];
+            let (mut a, mut b) = (0.0, 0.0);
+            for j in 0..row.len() {
+                a += row[j] * z[j];
+                b += row[j] * zd[j];
+            }
+            du[r] = a;
+            v[r] = b;
+        }
+        RelativeState { du, dtheta: Vector3::zeros(), v, w: Vector3::zeros() }
+    }
+}
+
+/// Pair states of a contact set in the last evaluation.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ContactState {
+    /// Connector name.
+    pub name: String,
+    /// Seat pairs (pins on their seats) and how many are closed / slipping.
+    pub seat_pairs: usize,
+    /// Closed seat pairs.
+    pub seats_closed: usize,
+    /// Slipping seat pairs.
+    pub seats_slipping: usize,
+    /// Surface pairs (bore, socket flanks).
+    pub surface_pairs: usize,
+    /// Closed surface pairs.
+    pub surface_closed: usize,
+    /// Slipping surface pairs.
+    pub surface_slipping: usize,
+}
+
 /// The drive: motor through a torsional spring-damper to the commanded angle.
 struct DriveTerm {
     name: String,
@@ -117,6 +173,7 @@ pub struct NonlinearProblem {
     g: Mat<f64>,
     kw: Mat<f64>,
     conns: Vec<NlConnector>,
+    contacts: Vec<NlContact>,
     drive: Option<DriveTerm>,
     loads: Vec<RotatingLoad>,
     load_info: Vec<super::runup::LoadInfo>,
@@ -246,6 +303,68 @@ pub fn spin_field(model: &SystemModel) -> Vec<f64> {
     q
 }
 
+/// Six unit resultant loads of a contact set spread over its pairs (forces F/N per pair along
+/// x, y, z; moments as forces e x (x_k - c) / sum |x_k - c|^2 about the pairs' centroid c),
+/// as system load vectors sum_k C_k^T f_k (n x 6).
+fn contact_resultant_loads(cs: &super::model::NodeContactSet, n: usize) -> Mat<f64> {
+    let np = cs.pairs.len().max(1) as f64;
+    let c = cs.pairs.iter().map(|p| p.node).sum::<Vector3<f64>>() / np;
+    let s2: f64 = cs.pairs.iter().map(|p| (p.node - c).norm_squared()).sum::<f64>().max(1e-300);
+    let mut out = Mat::<f64>::zeros(n, 6);
+    for p in &cs.pairs {
+        for i in 0..6 {
+            let f = if i < 3 {
+                let mut e = Vector3::zeros();
+                e[i] = 1.0 / np;
+                e
+            } else {
+                let mut e = Vector3::zeros();
+                e[i - 3] = 1.0;
+                e.cross(&(p.node - c)) / s2
+            };
+            for (d, cm) in &p.blocks {
+                let g = cm.transpose() * f;
+                for r in 0..3 {
+                    out[(d[r], i)] += g[r];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// tgt += l^T b l with b the 3x3 translational block of a pair's 6x6 tangent.
+fn add_pair_tangent(mat: &Matrix6<f64>, l: &[Vec<f64>; 3], mut tgt: MatMut<'_, f64>) {
+    let b3 = mat.fixed_view::<3, 3>(0, 0);
+    if b3.iter().all(|x| *x == 0.0) {
+        return;
+    }
+    let m = l[0].len();
+    let mut bl = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
+    for r in 0..3 {
+        for s in 0..3 {
+            let bv = b3[(r, s)];
+            if bv != 0.0 {
+                for j in 0..m {
+                    bl[r][j] += bv * l[s][j];
+                }
+            }
+        }
+    }
+    for j in 0..m {
+        for r in 0..3 {
+            let b = bl[r][j];
+            if b == 0.0 {
+                continue;
+            }
+            let lr = &l[r];
+            for i in 0..m {
+                tgt[(i, j)] += lr[i] * b;
+            }
+        }
+    }
+}
+
 fn mdot(a: &Mat<f64>, x: &[f64], out: &mut [f64]) {
     // out += A x
     for j in 0..a.ncols() {
@@ -268,8 +387,8 @@ impl NonlinearProblem {
         let model = &solved.model;
         let n = model.ndof;
         for c in &opts.nonlinear_connectors {
-            if !model.placements.iter().any(|p| &p.name == c) {
-                let known: Vec<&str> = model.placements.iter().map(|p| p.name.as_str()).collect();
+            if !model.placements.iter().any(|p| &p.name == c) && !model.contacts.iter().any(|p| &p.name == c) {
+                let known: Vec<&str> = model.placements.iter().map(|p| p.name.as_str()).chain(model.contacts.iter().map(|p| p.name.as_str())).collect();
                 return Err(ferr(format!("--nonlinear-connectors: '{c}' is not a connector with a law of its own (those are {known:?})")));
             }
         }
@@ -295,6 +414,7 @@ impl NonlinearProblem {
                 nl.push(p);
             }
         }
+        let nl_contacts: Vec<&super::model::NodeContactSet> = model.contacts.iter().filter(|c| active(&c.name) && (c.nonlinear || opts.nonlinear_connectors.contains(&c.name))).collect();
         let free = drive_p.is_some() && !opts.prescribed_speed;
         let mut names = std::collections::HashMap::new();
         for (i, p) in model.parts.iter().enumerate() {
@@ -330,7 +450,12 @@ impl NonlinearProblem {
         // Static modes: (K + sigma M)^-1 L^T e_i per nonlinear connector (the shift keeps a
         // free spin or a floating body solvable; it is far below every elastic mode).
         let lrows: Vec<Vec<(usize, [f64; 6])>> = nl.iter().map(|p| relative_rows(&p.a, &p.b, p.at, &p.rc)).collect();
-        let ns = 6 * nl.len();
+        // Per contact set: unit resultant loads (3 forces, 3 moments about the pairs' centroid)
+        // spread over its pairs, solved with the set tied (local compliance) and with it
+        // removed (the core bit's rigid motion relative to the chuck: lift-off, tilt, slip).
+        let contact_loads: Vec<Mat<f64>> = nl_contacts.iter().map(|cs| contact_resultant_loads(cs, n)).collect();
+        let nsc = contact_loads.iter().map(|l| 2 * l.ncols()).sum::<usize>();
+        let ns = 6 * nl.len() + nsc;
         let mut cols = Mat::<f64>::zeros(n, keep.len() + ns);
         for (c, &j) in keep.iter().enumerate() {
             for i in 0..n {
@@ -342,7 +467,16 @@ impl NonlinearProblem {
             let a = sparse_add(&solved.sys.k, &solved.sys.m, sigma)?;
             let sym = crate::eigen::factor::SymbolicFactor::analyze(a.symbolic())?;
             let fac = crate::eigen::factor::SymFactor::auto(&sym, a.as_ref())?;
-            let mut rhs = Mat::<f64>::zeros(n, ns);
+            let mut rhs = Mat::<f64>::zeros(n, 6 * nl.len() + nsc / 2);
+            let mut col = 6 * nl.len();
+            for ld in &contact_loads {
+                for j in 0..ld.ncols() {
+                    for i in 0..n {
+                        rhs[(i, col + j)] = ld[(i, j)];
+                    }
+                }
+                col += ld.ncols();
+            }
             for (ci, rows) in lrows.iter().enumerate() {
                 for &(dof, l) in rows {
                     for k in 0..6 {
@@ -351,10 +485,34 @@ impl NonlinearProblem {
                 }
             }
             fac.solve_in_place(rhs.as_mut());
-            for j in 0..ns {
+            for j in 0..rhs.ncols() {
                 for i in 0..n {
                     cols[(i, keep.len() + j)] = rhs[(i, j)];
                 }
+            }
+            let mut col = keep.len() + rhs.ncols();
+            for (cs, ld) in nl_contacts.iter().zip(&contact_loads) {
+                let el = model.connectors.iter().find(|c| c.name == cs.name).ok_or_else(|| ferr(format!("connector '{}': its linear element is missing", cs.name)))?;
+                let mut t = Vec::new();
+                for (i, &di) in el.dofs.iter().enumerate() {
+                    for (j, &dj) in el.dofs.iter().enumerate() {
+                        if el.k[(i, j)] != 0.0 {
+                            t.push(Triplet::new(di, dj, -el.k[(i, j)]));
+                        }
+                    }
+                }
+                let kel = SparseColMat::try_new_from_triplets(n, n, &t).map_err(|e| anyhow::anyhow!("nonlinear basis: {e:?}"))?;
+                let kfree = sparse_add(&a, &kel, 1.0)?;
+                let symf = crate::eigen::factor::SymbolicFactor::analyze(kfree.symbolic())?;
+                let facf = crate::eigen::factor::SymFactor::auto(&symf, kfree.as_ref())?;
+                let mut r2 = ld.clone();
+                facf.solve_in_place(r2.as_mut());
+                for j in 0..r2.ncols() {
+                    for i in 0..n {
+                        cols[(i, col + j)] = r2[(i, j)];
+                    }
+                }
+                col += r2.ncols();
             }
         }
         // M-orthogonal to the rigid spin.
@@ -402,7 +560,7 @@ impl NonlinearProblem {
         let mut k0 = basis.transpose() * &kb;
         let cb = dense_of(&solved.sys.c, &basis);
         let mut c0 = basis.transpose() * &cb;
-        let removed: Vec<&str> = nl.iter().map(|p| p.name.as_str()).chain(drive_p.iter().map(|p| p.0.name.as_str())).collect();
+        let removed: Vec<&str> = nl.iter().map(|p| p.name.as_str()).chain(drive_p.iter().map(|p| p.0.name.as_str())).chain(nl_contacts.iter().map(|c| c.name.as_str())).collect();
         for el in model.connectors.iter().filter(|c| removed.contains(&c.name.as_str())) {
             let bs = Mat::<f64>::from_fn(el.dofs.len(), m, |i, j| basis[(el.dofs[i], j)]);
             k0 -= bs.transpose() * (&el.k * &bs);
@@ -436,6 +594,30 @@ impl NonlinearProblem {
                 }
             }
             conns.push(NlConnector { name: p.name.clone(), law, l, last_load: vec![0.0; m], last_state: Default::default() });
+        }
+        let mut contacts = Vec::new();
+        for cs in &nl_contacts {
+            let pairs = cs
+                .pairs
+                .iter()
+                .map(|p| {
+                    let mut l = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
+                    for (d, c) in &p.blocks {
+                        for (r, lr) in l.iter_mut().enumerate() {
+                            for s in 0..3 {
+                                let cv = c[(r, s)];
+                                if cv != 0.0 {
+                                    for j in 0..m {
+                                        lr[j] += cv * basis[(d[s], j)];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    NlPair { law: p.law.clone(), l, node: p.node, last_force: 0.0, last_state: Default::default() }
+                })
+                .collect();
+            contacts.push(NlContact { name: cs.name.clone(), pairs, last_load: vec![0.0; m] });
         }
         let mut spin_k_drive = 0.0;
         let drive = match &drive_p {
@@ -479,6 +661,7 @@ impl NonlinearProblem {
             g,
             kw,
             conns,
+            contacts,
             drive,
             loads,
             load_info,
@@ -526,7 +709,35 @@ impl NonlinearProblem {
 
     /// Names of the connectors evaluated nonlinearly.
     pub fn connector_names(&self) -> Vec<String> {
-        self.conns.iter().map(|c| c.name.clone()).collect()
+        self.conns.iter().map(|c| c.name.clone()).chain(self.contacts.iter().map(|c| c.name.clone())).collect()
+    }
+
+    /// Per contact set, the pair states of the last evaluation.
+    pub fn contact_states(&self) -> Vec<ContactState> {
+        use crate::connectors::chuck_contact::PairKind;
+        self.contacts
+            .iter()
+            .map(|c| {
+                let mut st = ContactState { name: c.name.clone(), ..Default::default() };
+                for p in &c.pairs {
+                    let closed = !p.last_state.lifted_off;
+                    let slip = p.last_state.slipping;
+                    match p.law.kind {
+                        PairKind::Seat => {
+                            st.seat_pairs += 1;
+                            st.seats_closed += usize::from(closed);
+                            st.seats_slipping += usize::from(slip);
+                        }
+                        PairKind::Surface => {
+                            st.surface_pairs += 1;
+                            st.surface_closed += usize::from(closed);
+                            st.surface_slipping += usize::from(slip);
+                        }
+                    }
+                }
+                st
+            })
+            .collect()
     }
 
     /// Name of the drive connector, if any.
@@ -655,6 +866,28 @@ impl DynamicProblem for NonlinearProblem {
             }
             cn.last_state = out.state;
         }
+        for cs in &mut self.contacts {
+            cs.last_load.iter_mut().for_each(|x| *x = 0.0);
+            for p in &mut cs.pairs {
+                let rel = NlContact::rel(p, z, zd);
+                let out = p.law.evaluate(&rel);
+                let f = out.force;
+                p.last_force = f.norm();
+                p.last_state = out.state;
+                if f.x == 0.0 && f.y == 0.0 && f.z == 0.0 {
+                    continue;
+                }
+                for r in 0..3 {
+                    let (row, fr) = (&p.l[r], f[r]);
+                    for j in 0..m {
+                        cs.last_load[j] += row[j] * fr;
+                    }
+                }
+            }
+            for j in 0..m {
+                rz[j] += cs.last_load[j];
+            }
+        }
         let mut m0 = vec![0.0; m];
         let mut m1 = vec![0.0; m];
         let mut m2 = vec![0.0; m];
@@ -720,6 +953,14 @@ impl DynamicProblem for NonlinearProblem {
                 }
             }
         }
+        for cs in &self.contacts {
+            for p in &cs.pairs {
+                let rel = NlContact::rel(p, z, zd);
+                let out = p.law.evaluate(&rel);
+                add_pair_tangent(&out.k, &p.l, k.as_mut());
+                add_pair_tangent(&out.c, &p.l, c.as_mut());
+            }
+        }
         if let Some(d) = &self.drive {
             for j in 0..m {
                 for i in 0..m {
@@ -774,6 +1015,12 @@ impl DynamicProblem for NonlinearProblem {
             }
             cn.law.commit(&RelativeState::from_q(&d, &dv));
         }
+        for cs in &mut self.contacts {
+            for p in &mut cs.pairs {
+                let rel = NlContact::rel(p, &q[..m], &v[..m]);
+                p.law.commit(&rel);
+            }
+        }
     }
 
     fn diagnose(&self, r: &[f64]) -> String {
@@ -789,6 +1036,17 @@ impl DynamicProblem for NonlinearProblem {
             .filter(|c| c.last_load.get(worst).is_some_and(|x| x.is_finite()))
             .max_by(|a, b| a.last_load[worst].abs().total_cmp(&b.last_load[worst].abs()));
         let f = self.basis_hz.get(worst).copied().unwrap_or(f64::NAN);
+        let by_contact = self.contacts.iter().filter(|c| c.last_load.get(worst).is_some_and(|x| x.is_finite())).max_by(|a, b| a.last_load[worst].abs().total_cmp(&b.last_load[worst].abs()));
+        if let Some(cs) = by_contact {
+            let conn_load = by.map(|c| c.last_load[worst].abs()).unwrap_or(0.0);
+            if cs.last_load[worst].abs() >= conn_load && cs.last_load[worst] != 0.0 {
+                let closed = cs.pairs.iter().filter(|p| !p.last_state.lifted_off).count();
+                let slip = cs.pairs.iter().filter(|p| p.last_state.slipping).count();
+                let pw = cs.pairs.iter().max_by(|a, b| a.last_force.total_cmp(&b.last_force));
+                let pd = pw.map(|p| format!("; largest pair force {:.3e} N at the node ({:.4}, {:.4}, {:.4}) m, slipping {}", p.last_force, p.node.x, p.node.y, p.node.z, p.last_state.slipping)).unwrap_or_default();
+                return format!("basis vector {worst} ({f:.1} Hz), largest connector load there from contact '{}' ({:.3e}; {closed} of {} pairs closed, {slip} slipping{pd}): {base}", cs.name, cs.last_load[worst], cs.pairs.len());
+            }
+        }
         match by {
             Some(c) => format!(
                 "basis vector {worst} ({f:.1} Hz), largest connector load there from '{}' ({:.3e}; clearance {}, lift-off {}, slipping {}): {base}",

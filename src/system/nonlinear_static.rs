@@ -45,6 +45,9 @@ pub struct StaticCurve {
     pub stiffness_n_per_m: Vec<f64>,
     /// Newton iterations per step.
     pub iterations: Vec<usize>,
+    /// Per load step (from the first), the pair states of every nonlinear contact set
+    /// (`chuck_contact`): which seats are closed, which pairs slip.
+    pub contacts: Vec<Vec<super::nonlinear::ContactState>>,
     /// Readings of every sensor at the last step (m).
     pub all_sensors_at_max: Vec<(String, f64)>,
     /// Files written.
@@ -75,7 +78,7 @@ pub fn run_static(solved: &mut Solved, o: &StaticOptions, out: &Path) -> anyhow:
     let mut r = vec![0.0; m];
     let (mut k, mut c, mut mm) = (Mat::<f64>::zeros(m, m), Mat::<f64>::zeros(m, m), Mat::<f64>::zeros(m, m));
     let read = |z: &[f64]| row.iter().zip(z).map(|(a, b)| a * b).sum::<f64>();
-    let mut curve = StaticCurve { sensor: o.at.clone(), hold: o.hold.clone(), force_n: vec![0.0], deflection_m: vec![0.0], stiffness_n_per_m: Vec::new(), iterations: vec![0], all_sensors_at_max: Vec::new(), files: Vec::new() };
+    let mut curve = StaticCurve { sensor: o.at.clone(), hold: o.hold.clone(), force_n: vec![0.0], deflection_m: vec![0.0], stiffness_n_per_m: Vec::new(), iterations: vec![0], contacts: Vec::new(), all_sensors_at_max: Vec::new(), files: Vec::new() };
     for step in 1..=o.steps {
         let f = o.force_n * step as f64 / o.steps as f64;
         let mut it = 0;
@@ -114,6 +117,8 @@ pub fn run_static(solved: &mut Solved, o: &StaticOptions, out: &Path) -> anyhow:
                 anyhow::bail!("static: Newton did not converge at load step {step} ({f} N) in 60 iterations; worst residual {}", prob.diagnose(&r));
             }
         }
+        prob.residual(0.0, &z, &zeros, &zeros, &mut r);
+        curve.contacts.push(prob.contact_states());
         prob.commit(0.0, &z, &zeros, &zeros);
         let u = read(&z);
         let (f0, u0) = (curve.force_n[step - 1], curve.deflection_m[step - 1]);

@@ -712,6 +712,11 @@ impl NonlinearProblem {
         self.conns.iter().map(|c| c.name.clone()).chain(self.contacts.iter().map(|c| c.name.clone())).collect()
     }
 
+    /// Whether node-to-surface contact sets are evaluated (piecewise smooth residual).
+    pub fn has_contacts(&self) -> bool {
+        !self.contacts.is_empty()
+    }
+
     /// Per contact set, the pair states of the last evaluation.
     pub fn contact_states(&self) -> Vec<ContactState> {
         use crate::connectors::chuck_contact::PairKind;
@@ -1143,6 +1148,8 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
     let mut io = Options::new(ro.rho_inf, h, t_end)?;
     io.record_every = 0;
     io.record_states = false;
+    // Contact sets switch between open/closed and stick/slip inside a step's iteration.
+    io.newton.nonsmooth = prob.has_contacts();
     let mut integ = Integrator::new(&mut prob, io, 0.0, &q0, &v0, None)?;
     let m = prob.modes();
     let free = prob.free_spin();

@@ -38,10 +38,6 @@ pub struct NewtonOptions {
     pub max_iter_per_factor: usize,
     /// Refactorize at the start of the next step when a step needed more iterations than this.
     pub slow_step_iterations: usize,
-    /// Piecewise smooth residuals (contact, friction): a growing correction with a fresh
-    /// factorization (the active set changed) refactorizes and goes on up to `max_iter`
-    /// instead of failing the attempt at once.
-    pub nonsmooth: bool,
 }
 
 impl Default for NewtonOptions {
@@ -54,7 +50,6 @@ impl Default for NewtonOptions {
             theta_max: 0.1,
             max_iter_per_factor: 8,
             slow_step_iterations: 3,
-            nonsmooth: false,
         }
     }
 }
@@ -572,7 +567,7 @@ impl Integrator {
                 return Ok(StepInfo { iterations: k + 1, theta });
             }
             if k > 0 && theta >= 1.0 {
-                if fresh && iters_on_factor >= 2 && !nopt.nonsmooth {
+                if fresh && iters_on_factor >= 2 {
                     self.stats.failed_attempts += 1;
                     self.lu = None;
                     return Err(fail(format!("Newton diverging (contraction rate {theta:.2} at iteration {k})"), &r, problem, t0));

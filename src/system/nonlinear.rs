@@ -1148,8 +1148,6 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
     let mut io = Options::new(ro.rho_inf, h, t_end)?;
     io.record_every = 0;
     io.record_states = false;
-    // Contact sets switch between open/closed and stick/slip inside a step's iteration.
-    io.newton.nonsmooth = prob.has_contacts();
     let mut integ = Integrator::new(&mut prob, io, 0.0, &q0, &v0, None)?;
     let m = prob.modes();
     let free = prob.free_spin();

@@ -236,3 +236,42 @@ fn cli_bad_study_exits_2() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("bad.toml") && err.contains("no connector 'handarm'"), "{err}");
 }
+
+/// The short transient run-up of a study ("runup_transient") against the steady-state order
+/// response ("runup") on SDLL141A with 1 % modal damping and an imbalance at mid-span: an
+/// accelerating linear run-up peaks later and lower than the steady state (the response has
+/// no time to build up at resonance), and its peak is linear in the imbalance.
+#[test]
+fn transient_runup_peaks_later_and_lower_than_the_steady_state() {
+    let dir = out("transient");
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = std::fs::read_to_string(system()).unwrap();
+    let recipe = system().parent().unwrap().join("recipe.toml");
+    let text = src.replace("recipe = \"recipe.toml\"", &format!("recipe = {:?}\nmodal_damping = 0.01", recipe.display().to_string()))
+        + "\n[[imbalance]]\nname = \"u\"\nbody = \"shaft.end_a\"\nat = [0.01, 0.0, 0.45]\nmass = 0.001\n";
+    let sys_path = dir.join("system.toml");
+    std::fs::write(&sys_path, text).unwrap();
+    let body = format!(
+        "system = {:?}\nanalyses = [\"campbell\", \"runup\", \"runup_transient\"]\n[campbell]\nspeeds_rpm = [0.0, 15000.0, 301]\n[runup_transient]\nduration_s = 0.5\nfrom_rpm = 0.0\nto_rpm = 15000.0\n\
+         [[parameter]]\npath = \"imbalance.u.mass\"\nvalues = [0.001, 0.002]\n\
+         [[output]]\nname = \"ss\"\nkind = \"peak_order\"\nsensor = \"mid_y\"\norder = \"1x shaft\"\n\
+         [[output]]\nname = \"ss_rpm\"\nkind = \"peak_order_rpm\"\nsensor = \"mid_y\"\norder = \"1x shaft\"\n\
+         [[output]]\nname = \"tr\"\nkind = \"transient_peak_order\"\nsensor = \"mid_y\"\norder = \"1x shaft\"\n\
+         [[output]]\nname = \"tr_rpm\"\nkind = \"transient_peak_order_rpm\"\nsensor = \"mid_y\"\norder = \"1x shaft\"\n",
+        sys_path.display().to_string()
+    );
+    let st = Study::from_str(&body, &dir.join("study.toml")).unwrap();
+    let prep = study::prepare(st).unwrap();
+    let s = study::run(&prep, &StudyOptions { plots: false, ..opts(&dir.join("out"), 1) }).unwrap();
+    assert_eq!(s.computed, 2);
+    let (a, b) = (&s.results[0].outputs, &s.results[1].outputs);
+    let (ss, ss_rpm, tr, tr_rpm) = (a[0], a[1], a[2], a[3]);
+    assert!(ss.is_finite() && tr.is_finite() && tr > 0.0, "{a:?}");
+    // The steady-state peak sits at the first critical speed (just above 60 x 122.291 Hz).
+    assert!(ss_rpm > 60.0 * 122.291 * 0.99 && ss_rpm < 60.0 * 122.291 * 1.03, "steady-state peak at {ss_rpm} rpm");
+    assert!(tr < ss, "transient peak {tr} m vs steady state {ss} m");
+    assert!(tr_rpm > ss_rpm && tr_rpm < 1.2 * ss_rpm, "transient peak at {tr_rpm} rpm, steady state at {ss_rpm} rpm");
+    // Linear in the imbalance (its 1 g hardly changes the shaft's modes).
+    assert!((b[2] / tr - 2.0).abs() < 0.02, "2 g / 1 g: {}", b[2] / tr);
+    assert!(s.cpu_per_variant[4] > 0.0 || s.cpu_per_variant[4].is_nan());
+}

@@ -438,3 +438,72 @@ pub fn shifted_matrix(
 }
 
 use faer::reborrow::Reborrow;
+
+/// The symbolic part of a shift-invert solve of `K x = lambda M x`: the union pattern of the
+/// lower triangles and its symbolic Cholesky analysis (AMD ordering, supernodes).
+#[derive(Debug)]
+pub struct Analysis {
+    /// Union pattern with the positions of K's and M's entries in it.
+    pub pattern: ShiftedPattern,
+    /// Symbolic factorization of the pattern.
+    pub symbolic: SymbolicFactor,
+}
+
+impl Analysis {
+    /// Analyse the patterns of `k` and `m`.
+    pub fn new(k: SparseColMatRef<'_, usize, f64>, m: SparseColMatRef<'_, usize, f64>) -> Result<Self> {
+        let pattern = ShiftedPattern::new(k, m)?;
+        let symbolic = SymbolicFactor::analyze(pattern.pattern())?;
+        Ok(Self { pattern, symbolic })
+    }
+}
+
+/// Analyses kept by [`cached_analysis`] (most recent last).
+const ANALYSES_KEPT: usize = 4;
+
+static ANALYSES: std::sync::Mutex<Vec<([u8; 32], Arc<Analysis>)>> = std::sync::Mutex::new(Vec::new());
+
+/// The [`Analysis`] of `k` and `m`, reused from an earlier call in this process when both
+/// sparsity patterns are exactly the same (key: blake3 of the dimensions, column pointers and
+/// row indices of both). The ordering and the supernodal structure depend on the pattern
+/// only, so a reused analysis gives bit-identical factorizations; the values of `k` and `m`
+/// are never part of it. Keeps the last few patterns (a design study has one per geometry).
+pub fn cached_analysis(k: SparseColMatRef<'_, usize, f64>, m: SparseColMatRef<'_, usize, f64>) -> Result<Arc<Analysis>> {
+    let mut h = blake3::Hasher::new();
+    let mut buf: Vec<u8> = Vec::with_capacity(1 << 16);
+    let feed = |h: &mut blake3::Hasher, buf: &mut Vec<u8>, v: usize, flush: bool| {
+        buf.extend_from_slice(&(v as u64).to_le_bytes());
+        if flush || buf.len() >= (1 << 16) {
+            h.update(buf);
+            buf.clear();
+        }
+    };
+    for a in [k, m] {
+        feed(&mut h, &mut buf, a.nrows(), false);
+        feed(&mut h, &mut buf, a.ncols(), false);
+        for j in 0..a.ncols() {
+            feed(&mut h, &mut buf, a.col_range(j).len(), false);
+            for i in a.row_idx_of_col(j) {
+                feed(&mut h, &mut buf, i, false);
+            }
+        }
+    }
+    h.update(&buf);
+    let key = *h.finalize().as_bytes();
+    if let Ok(list) = ANALYSES.lock() {
+        if let Some((_, a)) = list.iter().find(|(kk, _)| *kk == key) {
+            return Ok(a.clone());
+        }
+    }
+    // Analysed outside the lock (two threads may both analyse a new pattern: same result).
+    let a = Arc::new(Analysis::new(k, m)?);
+    if let Ok(mut list) = ANALYSES.lock() {
+        if !list.iter().any(|(kk, _)| *kk == key) {
+            if list.len() >= ANALYSES_KEPT {
+                list.remove(0);
+            }
+            list.push((key, a.clone()));
+        }
+    }
+    Ok(a)
+}

@@ -40,11 +40,19 @@ pub struct EigenOptions {
     pub block_size: usize,
     /// Print progress and timings to stderr.
     pub verbose: bool,
+    /// Compute the true residuals ([`EigenSolution::residuals`]; two sparse products with
+    /// every vector). Off, they are NaN.
+    pub residuals: bool,
+    /// Reuse the symbolic analysis (union pattern, AMD ordering) of an earlier solve in this
+    /// process whose K and M had exactly the same sparsity patterns (a design study's
+    /// variants): see [`super::factor::cached_analysis`]. The analysis is deterministic, so
+    /// the results are the same bits either way.
+    pub reuse_analysis: bool,
 }
 
 impl Default for EigenOptions {
     fn default() -> Self {
-        Self { n_modes: 10, fmax_hz: None, shift_hz: None, tol: 1e-10, sturm_check: true, block_size: 0, verbose: false }
+        Self { n_modes: 10, fmax_hz: None, shift_hz: None, tol: 1e-10, sturm_check: true, block_size: 0, verbose: false, residuals: true, reuse_analysis: false }
     }
 }
 
@@ -87,6 +95,7 @@ pub struct EigenSolution {
     pub vectors: Mat<f64>,
     /// ||K x - lambda M x|| / max(||K x||, |lambda| ||M x||, |sigma| ||M x||) (2-norms):
     /// the |sigma| ||M x|| term keeps the measure meaningful for rigid modes (K x ~ 0, lambda ~ 0).
+    /// NaN when [`EigenOptions::residuals`] is off.
     pub residuals: Vec<f64>,
     /// Number of rigid-body modes among the returned ones, see [`count_rigid_body_modes`].
     pub rigid_body_modes: usize,
@@ -193,9 +202,9 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// The sparse operators of one shift-invert run.
 struct Ops<'a> {
     m: SparseColMatRef<'a, usize, f64>,
-    /// M as a dense matrix when it is small and dense enough that a dense product is far
-    /// faster than the sparse one (assembled systems of dense superelement blocks).
-    m_dense: Option<Mat<f64>>,
+    /// M as dense diagonal blocks when they are small and dense enough that dense products
+    /// are far faster than the sparse one (assembled systems of dense superelement blocks).
+    m_dense: Option<super::spmm::BlockDiagonal>,
     factor: &'a SymFactor,
     par: Par,
     n_solves: usize,
@@ -206,12 +215,10 @@ struct Ops<'a> {
 
 impl Ops<'_> {
     fn m_mul(&self, x: MatRef<'_, f64>) -> Mat<f64> {
-        let mut y = Mat::zeros(x.nrows(), x.ncols());
         match &self.m_dense {
-            Some(md) => matmul(y.as_mut(), Accum::Replace, md.as_ref(), x, 1.0, self.par),
-            None => return super::spmm::symmetric_times_block(self.m, x),
+            Some(md) => md.times(x, self.par),
+            None => super::spmm::symmetric_times_block(self.m, x),
         }
-        y
     }
 
     /// Block M-orthonormalization by Cholesky QR, twice, given the block `x` and `mx = M x`
@@ -493,8 +500,8 @@ pub fn solve_generalized_with(
     let par = default_par();
     let mut tm = EigenTimings::default();
     let t0 = Instant::now();
-    let pat = ShiftedPattern::new(k, m)?;
-    let sym = SymbolicFactor::analyze(pat.pattern())?;
+    let analysis = if opts.reuse_analysis { super::factor::cached_analysis(k, m)? } else { std::sync::Arc::new(super::factor::Analysis::new(k, m)?) };
+    let (pat, sym) = (&analysis.pattern, &analysis.symbolic);
     tm.analyze = t0.elapsed().as_secs_f64();
     let lscale = lambda_scale(k, m);
     if opts.verbose {
@@ -563,9 +570,11 @@ pub fn solve_generalized_with(
     let tol = if opts.tol > 0.0 { opts.tol } else { 1e-10 };
     // Tall-skinny dense products and M products are memory-bound: sequential is as fast on
     // 2 cores and does not suffer when the machine is oversubscribed (measured).
-    // A dense M (at most 200 MB) pays off above about 15 % fill: the dense product
-    // streams contiguous memory at several times the speed of the scattered sparse one.
-    let m_dense = (n <= 5000 && m.compute_nnz() as f64 > 0.15 * (n * n) as f64).then(|| m.to_dense());
+    // Dense diagonal blocks of M (at most 200 MB) pay off above about 15 % fill: the dense
+    // product streams contiguous memory at several times the speed of the scattered sparse
+    // one. An assembled system's M is block diagonal (one block per part), so only the
+    // blocks are stored and multiplied.
+    let m_dense = super::spmm::BlockDiagonal::of(m).filter(|b| b.dense_len() <= 25_000_000 && m.compute_nnz() as f64 > 0.15 * b.dense_len() as f64);
     let mut ops = Ops { m, m_dense, factor, par: default_par(), n_solves: 0, t_solve: 0.0, t_orth: 0.0, t_rr: 0.0 };
 
     // Found eigenpairs (unsorted until assembled).
@@ -649,12 +658,18 @@ pub fn solve_generalized_with(
     let lambdas: Vec<f64> = lambdas[..nret].to_vec();
     let vectors = vecs.as_ref().subcols(0, nret).to_owned();
     // True residuals.
-    let mut kx = Mat::<f64>::zeros(n, nret);
-    sparse_dense_matmul(kx.as_mut(), Accum::Replace, k, vectors.as_ref(), 1.0, par);
-    let mut mx = Mat::<f64>::zeros(n, nret);
-    sparse_dense_matmul(mx.as_mut(), Accum::Replace, m, vectors.as_ref(), 1.0, par);
+    let nres = if opts.residuals { nret } else { 0 };
+    let mut kx = Mat::<f64>::zeros(n, nres);
+    let mut mx = Mat::<f64>::zeros(n, nres);
+    if nres > 0 {
+        sparse_dense_matmul(kx.as_mut(), Accum::Replace, k, vectors.as_ref(), 1.0, par);
+        sparse_dense_matmul(mx.as_mut(), Accum::Replace, m, vectors.as_ref(), 1.0, par);
+    }
     let residuals = (0..nret)
         .map(|j| {
+            if !opts.residuals {
+                return f64::NAN;
+            }
             let (kc, mc) = (kx.col_as_slice(j), mx.col_as_slice(j));
             let l = lambdas[j];
             let r = kc.iter().zip(mc).map(|(a, b)| (a - l * b).powi(2)).sum::<f64>().sqrt();

@@ -176,13 +176,30 @@ pub fn decode(bytes: &[u8], expected_key: Option<&[u8; 32]>) -> Result<(Superele
     Ok((se, h.key))
 }
 
+/// Files whose body checksum this process has verified, by (path, length, modification time,
+/// inode): a design study opens the same superelement files once per variant.
+static VERIFIED: std::sync::Mutex<Vec<(PathBuf, u64, std::time::SystemTime, u64)>> = std::sync::Mutex::new(Vec::new());
+
+fn file_identity(path: &Path, md: &std::fs::Metadata) -> Option<(PathBuf, u64, std::time::SystemTime, u64)> {
+    #[cfg(unix)]
+    let ino = std::os::unix::fs::MetadataExt::ino(md);
+    #[cfg(not(unix))]
+    let ino = 0u64;
+    Some((std::fs::canonicalize(path).ok()?, md.len(), md.modified().ok()?, ino))
+}
+
 /// Open and check a superelement file: the whole body is checksummed (streamed, nothing
-/// kept) and the payload decoded; the bulk sections stay on disk until first use.
+/// kept) and the payload decoded; the bulk sections stay on disk until first use. A file
+/// this process has already verified (same path, length, modification time and inode; an
+/// atomic rewrite changes the inode) is not checksummed again.
 pub fn open_file(path: &Path, expected_key: Option<&[u8; 32]>) -> anyhow::Result<Result<Superelement, Rejection>> {
     use std::io::Read;
     let io = |e: std::io::Error| anyhow::anyhow!("reading {}: {e}", path.display());
     let mut f = std::fs::File::open(path).map_err(io)?;
-    let file_len = f.metadata().map_err(io)?.len();
+    let md = f.metadata().map_err(io)?;
+    let file_len = md.len();
+    let ident = file_identity(path, &md);
+    let known = ident.as_ref().is_some_and(|id| VERIFIED.lock().map(|v| v.contains(id)).unwrap_or(false));
     let mut head = Vec::with_capacity(HEADER_LEN);
     (&mut f).take(HEADER_LEN as u64).read_to_end(&mut head).map_err(io)?;
     let h = match parse_header(&head, file_len, expected_key) {
@@ -191,18 +208,25 @@ pub fn open_file(path: &Path, expected_key: Option<&[u8; 32]>) -> anyhow::Result
     };
     let mut payload = vec![0u8; h.payload_len as usize];
     f.read_exact(&mut payload).map_err(io)?;
-    let mut hasher = blake3::Hasher::new();
-    hasher.update(&payload);
-    let mut buf = vec![0u8; 1 << 22];
-    let mut left = h.sections_len;
-    while left > 0 {
-        let n = (buf.len() as u64).min(left) as usize;
-        f.read_exact(&mut buf[..n]).map_err(io)?;
-        hasher.update(&buf[..n]);
-        left -= n as u64;
-    }
-    if hasher.finalize().as_bytes() != &h.sum {
-        return Ok(Err(Rejection::Corrupt));
+    if !known {
+        let mut hasher = blake3::Hasher::new();
+        hasher.update(&payload);
+        let mut buf = vec![0u8; 1 << 22];
+        let mut left = h.sections_len;
+        while left > 0 {
+            let n = (buf.len() as u64).min(left) as usize;
+            f.read_exact(&mut buf[..n]).map_err(io)?;
+            hasher.update(&buf[..n]);
+            left -= n as u64;
+        }
+        if hasher.finalize().as_bytes() != &h.sum {
+            return Ok(Err(Rejection::Corrupt));
+        }
+        if let (Some(id), Ok(mut v)) = (ident, VERIFIED.lock()) {
+            if !v.contains(&id) {
+                v.push(id);
+            }
+        }
     }
     let mut se = match decode_payload(&payload, h.sections_len) {
         Ok(se) => se,

@@ -56,8 +56,11 @@ pub struct VariantResult {
     pub outputs: Vec<f64>,
     /// Wall time of the variant (s); not part of the CSV.
     pub seconds: f64,
-    /// Its parts: load, assembly, modes at rest, analyses (s); not part of the CSV.
-    pub timing: [f64; 4],
+    /// Its parts: load, assembly, modes at rest, linear analyses, transient run-up (s); not
+    /// part of the CSV.
+    pub timing: [f64; 5],
+    /// The same stages in CPU time of the variant's thread (s; NaN where not measured).
+    pub cpu: [f64; 5],
 }
 
 /// What a run did.
@@ -75,8 +78,11 @@ pub struct StudySummary {
     pub seconds: f64,
     /// Mean wall time of a computed variant (s).
     pub seconds_per_variant: f64,
-    /// Mean of its parts over the computed variants: load, assembly, modes, analyses (s).
-    pub timing_per_variant: [f64; 4],
+    /// Mean of its parts over the computed variants: load, assembly, modes, linear analyses,
+    /// transient run-up (s).
+    pub timing_per_variant: [f64; 5],
+    /// The same in CPU time of the variants' threads (s).
+    pub cpu_per_variant: [f64; 5],
     /// All finished results, by index.
     pub results: Vec<VariantResult>,
     /// The CSV written.
@@ -214,10 +220,13 @@ impl Prepared {
     /// [`Prepared::evaluate`] with the Campbell diagram and the timing.
     pub fn evaluate_full(&self, v: &Variant, cache_dir: &Path) -> anyhow::Result<outputs::Evaluated> {
         let t0 = std::time::Instant::now();
+        let c0 = outputs::thread_cpu_seconds();
         let model = self.load(v, cache_dir)?;
         let t_load = t0.elapsed().as_secs_f64();
+        let c_load = outputs::thread_cpu_seconds() - c0;
         let mut e = outputs::evaluate(&self.study, model, cache_dir)?;
         e.seconds[0] = t_load;
+        e.cpu_seconds[0] = c_load;
         Ok(e)
     }
 
@@ -265,7 +274,7 @@ fn jsonl_line(r: &VariantResult, study: &Study) -> String {
     // serde_json (without its float_roundtrip feature) may read a number back 1 ulp off, so
     // the outputs are also stored as their exact bits; a resumed or merged CSV then matches.
     let bits: Vec<String> = r.outputs.iter().map(|x| format!("{:016x}", x.to_bits())).collect();
-    serde_json::json!({"index": r.index, "parameters": params, "outputs": outs, "output_bits": bits, "seconds": r.seconds, "timing_s": {"load": r.timing[0], "assembly": r.timing[1], "modes": r.timing[2], "analyses": r.timing[3]}}).to_string()
+    serde_json::json!({"index": r.index, "parameters": params, "outputs": outs, "output_bits": bits, "seconds": r.seconds, "timing_s": {"load": r.timing[0], "assembly": r.timing[1], "modes": r.timing[2], "analyses": r.timing[3], "runup_transient": r.timing[4]}, "cpu_s": {"load": spec::num_json(r.cpu[0]), "assembly": spec::num_json(r.cpu[1]), "modes": spec::num_json(r.cpu[2]), "analyses": spec::num_json(r.cpu[3]), "runup_transient": spec::num_json(r.cpu[4])}}).to_string()
 }
 
 /// Finished variants of an earlier run whose parameter values still match the design; lines
@@ -295,7 +304,7 @@ pub fn read_done(path: &Path, prep: &Prepared) -> anyhow::Result<BTreeMap<usize,
             continue;
         }
         let tm = |k: &str| v["timing_s"][k].as_f64().unwrap_or(f64::NAN);
-        done.insert(index, VariantResult { index, values: var.values.clone(), outputs: outs, seconds: v["seconds"].as_f64().unwrap_or(0.0), timing: [tm("load"), tm("assembly"), tm("modes"), tm("analyses")] });
+        done.insert(index, VariantResult { index, values: var.values.clone(), outputs: outs, seconds: v["seconds"].as_f64().unwrap_or(0.0), timing: [tm("load"), tm("assembly"), tm("modes"), tm("analyses"), v["timing_s"].get("runup_transient").and_then(|x| x.as_f64()).unwrap_or(0.0)], cpu: ["load", "assembly", "modes", "analyses", "runup_transient"].map(|k| v["cpu_s"][k].as_f64().unwrap_or(f64::NAN)) });
     }
     Ok(done)
 }
@@ -368,7 +377,7 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
     let one_variant = |v: &Variant, one: &rayon::ThreadPool| -> Result<VariantResult, (usize, anyhow::Error)> {
         let tv = std::time::Instant::now();
         let ev = one.install(|| prep.evaluate_full(v, &opts.cache_dir)).map_err(|e| (v.index, e))?;
-        let r = VariantResult { index: v.index, values: v.values.clone(), outputs: ev.outputs, seconds: tv.elapsed().as_secs_f64(), timing: ev.seconds };
+        let r = VariantResult { index: v.index, values: v.values.clone(), outputs: ev.outputs, seconds: tv.elapsed().as_secs_f64(), timing: ev.seconds, cpu: ev.cpu_seconds };
         let line = jsonl_line(&r, &prep.study) + "\n";
         if let Ok(mut f) = file.lock() {
             // One write per line; a crash leaves at most a partial last line.
@@ -429,13 +438,17 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
     pb.finish_and_clear();
     let mut failed = Vec::new();
     let mut secs = Vec::new();
-    let mut tsum = [0.0; 4];
+    let mut tsum = [0.0; 5];
+    let mut csum = [0.0; 5];
     let mut input_error = None;
     for r in fresh {
         match r {
             Ok(r) => {
                 secs.push(r.seconds);
                 for (a, b) in tsum.iter_mut().zip(r.timing) {
+                    *a += b;
+                }
+                for (a, b) in csum.iter_mut().zip(r.cpu) {
                     *a += b;
                 }
             }
@@ -467,6 +480,7 @@ pub fn run(prep: &Prepared, opts: &StudyOptions) -> anyhow::Result<StudySummary>
         seconds: t0.elapsed().as_secs_f64(),
         seconds_per_variant: if computed > 0 { secs.iter().sum::<f64>() / computed as f64 } else { 0.0 },
         timing_per_variant: tsum.map(|t| if computed > 0 { t / computed as f64 } else { 0.0 }),
+        cpu_per_variant: csum.map(|t| if computed > 0 { t / computed as f64 } else { 0.0 }),
         results,
         csv,
         plots,
@@ -648,8 +662,10 @@ pub fn study_main(a: &StudyArgs) -> anyhow::Result<()> {
     print!("{}", format_table(&prep.study, &s.results));
     println!("{} computed ({:.2} s per variant), {} resumed, {} failed, {:.1} s wall", s.computed, s.seconds_per_variant, s.resumed, s.failed.len(), s.seconds);
     if s.computed > 0 {
-        let [l, a, m, x] = s.timing_per_variant;
-        println!("per variant: load {l:.2} s, assembly {a:.2} s, modes at rest {m:.2} s, analyses {x:.2} s");
+        let [l, a, m, x, tr] = s.timing_per_variant;
+        println!("per variant: load {l:.2} s, assembly {a:.2} s, modes at rest {m:.2} s, analyses {x:.2} s (linear: {:.2} s), transient run-up {tr:.2} s", a + m + x);
+        let [l, a, m, x, tr] = s.cpu_per_variant;
+        println!("per variant, CPU time of its thread: load {l:.2} s, assembly {a:.2} s, modes at rest {m:.2} s, analyses {x:.2} s (linear: {:.2} s), transient run-up {tr:.2} s", a + m + x);
     }
     println!("wrote {}", s.csv.display());
     for p in &s.plots {

@@ -23,52 +23,55 @@ fn who(i: usize, o: &Output) -> String {
     format!("output {} ('{}')", i + 1, o.name)
 }
 
-/// `v^T X v` of a dense block.
-fn quad(x: &Mat<f64>, v: &[f64]) -> f64 {
-    let mut s = 0.0;
-    for (j, &vj) in v.iter().enumerate() {
-        if vj == 0.0 {
-            continue;
-        }
-        let mut t = 0.0;
-        for (i, &vi) in v.iter().enumerate() {
-            t += x[(i, j)] * vi;
-        }
-        s += t * vj;
-    }
-    s
-}
-
 /// Per mode at rest: the part or active connector with the largest strain energy (None for a
 /// rigid-body mode). The same energies and rigid test as [`linear::rest_modes`], without its
 /// nodal motion classification (which recovers every node of every part: seconds per variant).
 pub fn strain_leaders(model: &SystemModel, sys: &linear::LinearSystem, basis: &linear::ModalBasis) -> Vec<Option<String>> {
     let fmax = basis.frequencies_hz.iter().cloned().fold(1.0, f64::max).max(1.0);
-    (0..basis.phi.ncols())
+    let nm = basis.phi.ncols();
+    // Strain energies of every mode at once: per part diag(Phi_b^T K_b Phi_b) by one dense
+    // product per block (the same energies as a quadratic form per mode, to round-off).
+    let mut per_body: Vec<(Vec<f64>, &str)> = Vec::new();
+    for (p, b) in model.parts.iter().zip(&sys.blocks) {
+        let ph = basis.phi.subrows(b.offset, b.k.nrows());
+        let kp = &b.k * ph;
+        let e: Vec<f64> = (0..nm).map(|j| (0..ph.nrows()).map(|i| ph[(i, j)] * kp[(i, j)]).sum::<f64>()).collect();
+        per_body.push((e, p.name.as_str()));
+    }
+    for c in model.connectors.iter().filter(|c| !sys.disabled.contains(&c.name)) {
+        let ph = Mat::<f64>::from_fn(c.dofs.len(), nm, |i, j| basis.phi[(c.dofs[i], j)]);
+        let kp = &c.k * &ph;
+        let e: Vec<f64> = (0..nm).map(|j| (0..ph.nrows()).map(|i| ph[(i, j)] * kp[(i, j)]).sum::<f64>()).collect();
+        per_body.push((e, c.name.as_str()));
+    }
+    (0..nm)
         .map(|j| {
             let f = basis.frequencies_hz[j];
             if f.abs() < 1e-3 * fmax && f.abs() < 1.0 {
                 return None;
             }
-            let v: Vec<f64> = (0..sys.n).map(|i| basis.phi[(i, j)]).collect();
-            let mut energies: Vec<(f64, &str)> = Vec::new();
-            for (p, b) in model.parts.iter().zip(&sys.blocks) {
-                energies.push((quad(&b.k, &v[b.offset..b.offset + b.k.nrows()]).max(0.0), p.name.as_str()));
-            }
-            for c in model.connectors.iter().filter(|c| !sys.disabled.contains(&c.name)) {
-                let vl: Vec<f64> = c.dofs.iter().map(|&d| v[d]).collect();
-                energies.push((quad(&c.k, &vl).max(0.0), c.name.as_str()));
-            }
             // First of the largest, in model order (deterministic on ties).
             let mut best: Option<(f64, &str)> = None;
-            for e in energies {
-                if best.is_none_or(|b| e.0 > b.0) {
-                    best = Some(e);
+            for (e, name) in &per_body {
+                let x = e[j].max(0.0);
+                if best.is_none_or(|b| x > b.0) {
+                    best = Some((x, name));
                 }
             }
             best.filter(|b| b.0 > 0.0).map(|b| b.1.to_string())
         })
         .collect()
+}
+
+/// CPU time (s) the calling thread has used so far (`/proc/thread-self/schedstat`, Linux);
+/// NaN where unavailable. A variant runs on one thread, so differences of this clock are its
+/// cost even when other processes share the cores (wall time then overstates it).
+pub fn thread_cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|x| x.parse::<f64>().ok()))
+        .map(|ns| ns * 1e-9)
+        .unwrap_or(f64::NAN)
 }
 
 /// What a variant computed besides its outputs: the Campbell diagram (for overlays).
@@ -77,16 +80,26 @@ pub struct Evaluated {
     pub outputs: Vec<f64>,
     /// The Campbell diagram, when the study runs one.
     pub campbell: Option<linear::Campbell>,
-    /// Seconds: load (superelements from the cache), assembly, modes at rest, analyses.
-    pub seconds: [f64; 4],
+    /// Seconds: load (superelements from the cache), assembly, modes at rest, linear
+    /// analyses (Campbell, harmonic responses, FRFs, outputs), transient run-up.
+    pub seconds: [f64; 5],
+    /// The same stages in CPU time of the variant's thread ([`thread_cpu_seconds`]).
+    pub cpu_seconds: [f64; 5],
 }
 
 /// Run the study's analyses on a loaded variant model and evaluate every output (NaN when a
 /// quantity does not exist, e.g. no crossing in the speed grid).
 pub fn evaluate(study: &Study, model: SystemModel, cache_dir: &std::path::Path) -> anyhow::Result<Evaluated> {
     let t0 = std::time::Instant::now();
+    let c0 = thread_cpu_seconds();
+    let c_asm = std::cell::Cell::new(f64::NAN);
     let opts = SystemOptions { cache_dir: cache_dir.to_path_buf(), ..Default::default() };
-    let (sys, basis, [t_asm, t_modes]) = solve_loaded(&model, &opts, &|_| {})?;
+    let (sys, basis, [t_asm, t_modes]) = solve_loaded(&model, &opts, &|stage: &str| {
+        if stage == "modes at rest" {
+            c_asm.set(thread_cpu_seconds());
+        }
+    })?;
+    let c1 = thread_cpu_seconds();
     let t1 = t0.elapsed().as_secs_f64();
     let solved = Solved { model, sys, basis, timing_s: [0.0; 3] };
     let (model, sys, basis) = (&solved.model, &solved.sys, &solved.basis);
@@ -109,6 +122,34 @@ pub fn evaluate(study: &Study, model: SystemModel, cache_dir: &std::path::Path) 
     } else {
         None
     };
+    let t_lin = t0.elapsed().as_secs_f64();
+    let c_lin = thread_cpu_seconds();
+    // Short transient linear run-up: per sensor that an output reads, the order peaks of its
+    // signal (computed once per sensor).
+    let mut transient: Vec<(usize, Vec<(f64, f64)>)> = Vec::new();
+    let orders = crate::system::runup::orders_per_reference(model);
+    if has("runup_transient") {
+        let rt = &study.runup_transient;
+        let ro = crate::system::runup::RunupOptions { from_rpm: rt.from_rpm, to_rpm: rt.to_rpm, duration_s: rt.duration_s, plots: false, ..Default::default() };
+        let res = crate::system::runup::simulate(&solved, &ro)?;
+        for (i, o) in study.outputs.iter().enumerate() {
+            if let OutputKind::TransientPeakOrder { sensor, .. } = &o.kind {
+                let si = model.sensors.iter().position(|s| &s.name == sensor).ok_or_else(|| {
+                    let names: Vec<&str> = model.sensors.iter().map(|s| s.name.as_str()).collect();
+                    InputError::Entity(format!("{}: no sensor '{sensor}' (the model has {names:?})", who(i, o)))
+                })?;
+                if !transient.iter().any(|t| t.0 == si) {
+                    // Blocks of about 1/16 of the ramp (>= 64 samples): the default 0.3 s
+                    // would span a large part of a short run-up's speed range.
+                    let block = 2usize.pow(((rt.duration_s / 16.0 / res.dt_out).max(64.0)).log2().round() as u32);
+                    let (_, peaks) = crate::system::runup::order_peaks_block(&res.sensors[si], res.dt_out, &res.rpm_ref, &orders, block)?;
+                    transient.push((si, peaks));
+                }
+            }
+        }
+    }
+    let t_tr = t0.elapsed().as_secs_f64() - t_lin;
+    let c_tr = thread_cpu_seconds();
     let mut out = Vec::with_capacity(study.outputs.len());
     for (i, o) in study.outputs.iter().enumerate() {
         let v = match &o.kind {
@@ -161,10 +202,22 @@ pub fn evaluate(study: &Study, model: SystemModel, cache_dir: &std::path::Path) 
                 }
                 if *rpm { best.1 } else { best.0 }
             }
+            OutputKind::TransientPeakOrder { sensor, order, rpm } => {
+                let k = orders.iter().position(|(l, _)| l == order).ok_or_else(|| {
+                    let known: Vec<&str> = orders.iter().map(|(l, _)| l.as_str()).collect();
+                    InputError::Entity(format!("{}: order '{order}' is not an order of the model (it has {known:?})", who(i, o)))
+                })?;
+                let si = model.sensors.iter().position(|s| &s.name == sensor).unwrap_or(usize::MAX);
+                let peaks = &transient.iter().find(|t| t.0 == si).ok_or_else(|| anyhow::anyhow!("{}: no runup_transient analysis", who(i, o)))?.1;
+                if *rpm { peaks[k].1 } else { peaks[k].0 }
+            }
         };
         out.push(v);
     }
-    Ok(Evaluated { outputs: out, campbell, seconds: [0.0, t_asm, t_modes, t0.elapsed().as_secs_f64() - t1] })
+    let t_out = t0.elapsed().as_secs_f64() - t_lin - t_tr;
+    let c_out = thread_cpu_seconds() - c_tr;
+    let cpu_seconds = [f64::NAN, c_asm.get() - c0, c1 - c_asm.get(), c_lin - c1 + c_out, c_tr - c_lin];
+    Ok(Evaluated { outputs: out, campbell, seconds: [0.0, t_asm, t_modes, t_lin - t1 + t_out, t_tr], cpu_seconds })
 }
 
 /// Lowest forward-whirl crossing of `order` (optionally inside the operating range); NaN if

@@ -3,7 +3,7 @@
 //!
 //! ```toml
 //! system = "../substructures/coring_tool.toml"   # relative to the study file
-//! analyses = ["modes", "campbell"]               # also "frf"
+//! analyses = ["modes", "campbell"]               # also "frf", "runup", "runup_transient"
 //! [[parameter]]
 //! path = "connector.hand_arm.stiffness[1]"
 //! values = [1.2e4, 1.8e4, 2.7e4]                 # or: range = [lo, hi], levels = n
@@ -146,6 +146,17 @@ pub enum OutputKind {
         /// Report the speed (rpm) of the peak instead of its amplitude.
         rpm: bool,
     },
+    /// Largest order amplitude (m) of one order at a sensor in a short transient linear
+    /// run-up (analysis "runup_transient": modal generalized-alpha integration of the ramp of
+    /// `[runup_transient]`, order tracking of the sensor signal, [`crate::system::runup`]).
+    TransientPeakOrder {
+        /// Sensor.
+        sensor: String,
+        /// Order label, e.g. "1x shaft".
+        order: String,
+        /// Report the speed (rpm) of the peak instead of its amplitude.
+        rpm: bool,
+    },
     /// Largest |H| (receptance, m/N) between two sensors over a band.
     PeakFrf {
         /// Input sensor.
@@ -169,6 +180,7 @@ impl OutputKind {
             OutputKind::ModeHz { .. } => "modes",
             OutputKind::PeakFrf { .. } => "frf",
             OutputKind::PeakOrder { .. } => "runup",
+            OutputKind::TransientPeakOrder { .. } => "runup_transient",
         }
     }
     /// Unit of the value.
@@ -179,6 +191,8 @@ impl OutputKind {
             OutputKind::PeakFrf { .. } => "m/N",
             OutputKind::PeakOrder { rpm: false, .. } => "m",
             OutputKind::PeakOrder { rpm: true, .. } => "rpm",
+            OutputKind::TransientPeakOrder { rpm: false, .. } => "m",
+            OutputKind::TransientPeakOrder { rpm: true, .. } => "rpm",
         }
     }
 }
@@ -206,6 +220,23 @@ pub enum Sampling {
     },
 }
 
+/// The ramp of the "runup_transient" analysis (`[runup_transient]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TransientRunup {
+    /// Ramp duration (s); default 1 s.
+    pub duration_s: f64,
+    /// Start speed of the reference rotor (rpm); default the operating range's start.
+    pub from_rpm: Option<f64>,
+    /// End speed (rpm); default the operating range's end.
+    pub to_rpm: Option<f64>,
+}
+
+impl Default for TransientRunup {
+    fn default() -> Self {
+        Self { duration_s: 1.0, from_rpm: None, to_rpm: None }
+    }
+}
+
 /// A parsed, validated study file.
 #[derive(Debug, Clone)]
 pub struct Study {
@@ -226,6 +257,8 @@ pub struct Study {
     /// Variants whose Campbell diagrams are overlaid (`[plots] campbell_variants`; default
     /// the first and the last).
     pub campbell_variants: Option<Vec<usize>>,
+    /// The ramp of the "runup_transient" analysis.
+    pub runup_transient: TransientRunup,
 }
 
 /// One variant: its index in the design and one value per parameter.
@@ -237,7 +270,7 @@ pub struct Variant {
     pub values: Vec<ParamValue>,
 }
 
-const TOP_KEYS: &[&str] = &["system", "analyses", "parameter", "sampling", "campbell", "output", "description", "name", "plots"];
+const TOP_KEYS: &[&str] = &["system", "analyses", "parameter", "sampling", "campbell", "runup_transient", "output", "description", "name", "plots"];
 
 fn e(file: &Path, msg: String) -> anyhow::Error {
     InputError::in_file(file, msg).into()
@@ -293,8 +326,8 @@ impl Study {
             Some(_) => return Err(e(path, "analyses: must be a list of strings, e.g. [\"modes\", \"campbell\"]".into())),
         };
         for a in &analyses {
-            if !["modes", "campbell", "frf", "runup"].contains(&a.as_str()) {
-                return Err(e(path, format!("analyses: unknown analysis '{a}' (use modes, campbell, frf, runup)")));
+            if !["modes", "campbell", "frf", "runup", "runup_transient"].contains(&a.as_str()) {
+                return Err(e(path, format!("analyses: unknown analysis '{a}' (use modes, campbell, frf, runup, runup_transient)")));
             }
         }
         let sampling = match root.get("sampling") {
@@ -335,6 +368,24 @@ impl Study {
                 Some((f, to, n))
             }
             Some(_) => return Err(e(path, "campbell: must be a table".into())),
+        };
+        let runup_transient = match root.get("runup_transient") {
+            None => TransientRunup::default(),
+            Some(toml::Value::Table(t)) => {
+                check_keys(t, &["duration_s", "from_rpm", "to_rpm"], "runup_transient", path)?;
+                let field = |k: &str| -> anyhow::Result<Option<f64>> {
+                    match t.get(k) {
+                        None => Ok(None),
+                        Some(v) => num(v).filter(|x| x.is_finite() && *x >= 0.0).map(Some).ok_or_else(|| e(path, format!("runup_transient: {k} must be a number >= 0"))),
+                    }
+                };
+                let duration_s = field("duration_s")?.unwrap_or(1.0);
+                if !(duration_s > 0.0 && duration_s <= 60.0) {
+                    return Err(e(path, format!("runup_transient: duration_s {duration_s} must lie in (0, 60] s")));
+                }
+                TransientRunup { duration_s, from_rpm: field("from_rpm")?, to_rpm: field("to_rpm")? }
+            }
+            Some(_) => return Err(e(path, "runup_transient: must be a table".into())),
         };
         let params = match root.get("parameter") {
             Some(toml::Value::Array(a)) if !a.is_empty() => a.clone(),
@@ -500,7 +551,11 @@ impl Study {
                     check_keys(t, &["name", "kind", "sensor", "order"], &who, path)?;
                     OutputKind::PeakOrder { sensor: get_str(t, "sensor", &who, path)?, order: get_str(t, "order", &who, path)?, rpm: kind_s == "peak_order_rpm" }
                 }
-                k => return Err(e(path, format!("{who}: unknown kind '{k}' (use first_critical_rpm, mode_hz, margin_to_range, peak_frf, peak_order, peak_order_rpm)"))),
+                "transient_peak_order" | "transient_peak_order_rpm" => {
+                    check_keys(t, &["name", "kind", "sensor", "order"], &who, path)?;
+                    OutputKind::TransientPeakOrder { sensor: get_str(t, "sensor", &who, path)?, order: get_str(t, "order", &who, path)?, rpm: kind_s == "transient_peak_order_rpm" }
+                }
+                k => return Err(e(path, format!("{who}: unknown kind '{k}' (use first_critical_rpm, mode_hz, margin_to_range, peak_frf, peak_order, peak_order_rpm, transient_peak_order, transient_peak_order_rpm)"))),
             };
             if !analyses.iter().any(|a| a == kind.analysis()) {
                 return Err(e(path, format!("{who}: needs the '{}' analysis; add it to analyses", kind.analysis())));
@@ -526,7 +581,7 @@ impl Study {
             }
             Some(_) => return Err(e(path, "plots: must be a table".into())),
         };
-        let study = Study { file: path.to_path_buf(), system, analyses, parameters, sampling, campbell_speeds, outputs, campbell_variants };
+        let study = Study { file: path.to_path_buf(), system, analyses, parameters, sampling, campbell_speeds, outputs, campbell_variants, runup_transient };
         if let Some(cv) = &study.campbell_variants {
             let n = study.variant_count();
             if let Some(bad) = cv.iter().find(|&&i| i >= n) {

@@ -11,7 +11,7 @@
 
 use super::model::{BodyRef, SystemModel};
 use crate::reduction::coupling::CouplingKind;
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::SparseColMat;
 use faer::{Mat, c64};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -105,19 +105,102 @@ fn groups_of(se: &crate::reduction::craig_bampton::Superelement) -> Vec<[usize; 
     g
 }
 
-fn dense_triplets(t: &mut Vec<Triplet<usize, usize, f64>>, off: usize, x: &Mat<f64>) {
-    for j in 0..x.ncols() {
-        for i in 0..x.nrows() {
-            let v = x[(i, j)];
-            if v != 0.0 {
-                t.push(Triplet::new(off + i, off + j, v));
-            }
-        }
-    }
+/// Builder of a symmetric system matrix from dense diagonal blocks (parts, contiguous DOF
+/// ranges that do not overlap) and scattered entries (connectors, rigid bodies, point
+/// masses), straight into compressed columns: no triplet list of the dense blocks, no sort of
+/// millions of entries. Exact zeros of the blocks are not stored (as before).
+struct BlockAssembler {
+    n: usize,
+    /// Scattered (col, row, value).
+    extra: Vec<(usize, usize, f64)>,
 }
 
-fn sparse(n: usize, t: &[Triplet<usize, usize, f64>]) -> anyhow::Result<SparseColMat<usize, f64>> {
-    SparseColMat::try_new_from_triplets(n, n, t).map_err(|e| anyhow::anyhow!("system assembly: {e:?}"))
+impl BlockAssembler {
+    fn new(n: usize) -> Self {
+        Self { n, extra: Vec::new() }
+    }
+
+    fn add(&mut self, i: usize, j: usize, v: f64) {
+        self.extra.push((j, i, v));
+    }
+
+    /// The matrix: the dense `blocks` (offset, square block) plus the scattered entries.
+    fn finish(mut self, blocks: &[(usize, &Mat<f64>)]) -> anyhow::Result<SparseColMat<usize, f64>> {
+        let n = self.n;
+        let mut blocks = blocks.to_vec();
+        blocks.sort_by_key(|b| b.0);
+        for w in blocks.windows(2) {
+            anyhow::ensure!(w[0].0 + w[0].1.nrows() <= w[1].0, "system assembly: part blocks overlap");
+        }
+        if let Some(b) = blocks.last() {
+            anyhow::ensure!(b.0 + b.1.nrows() <= n && b.1.nrows() == b.1.ncols(), "system assembly: part block out of range");
+        }
+        for &(j, i, _) in &self.extra {
+            anyhow::ensure!(i < n && j < n, "system assembly: entry ({i}, {j}) out of range {n}");
+        }
+        // Scattered entries by column then row, duplicates summed in their order of addition.
+        self.extra.sort_by_key(|e| (e.0, e.1));
+        // Block of each column.
+        let mut col_block = vec![usize::MAX; n];
+        for (bi, (off, x)) in blocks.iter().enumerate() {
+            for c in 0..x.ncols() {
+                col_block[off + c] = bi;
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let nnz_est: usize = blocks.iter().map(|(_, x)| x.nrows() * x.ncols()).sum::<usize>() + self.extra.len();
+        let mut row_idx: Vec<usize> = Vec::with_capacity(nnz_est);
+        let mut val: Vec<f64> = Vec::with_capacity(nnz_est);
+        col_ptr.push(0);
+        let mut e = 0usize;
+        for j in 0..n {
+            let e_end = {
+                let mut k = e;
+                while k < self.extra.len() && self.extra[k].0 == j {
+                    k += 1;
+                }
+                k
+            };
+            let push = |i: usize, v: f64, row_idx: &mut Vec<usize>, val: &mut Vec<f64>| {
+                if row_idx.len() > col_ptr[j] && *row_idx.last().unwrap_or(&usize::MAX) == i {
+                    if let Some(l) = val.last_mut() {
+                        *l += v;
+                    }
+                } else {
+                    row_idx.push(i);
+                    val.push(v);
+                }
+            };
+            let bi = col_block[j];
+            if bi != usize::MAX {
+                let (off, x) = &blocks[bi];
+                let col = x.col(j - off);
+                // Scattered entries above the block, the block merged with those inside, then below.
+                while e < e_end && self.extra[e].1 < *off {
+                    push(self.extra[e].1, self.extra[e].2, &mut row_idx, &mut val);
+                    e += 1;
+                }
+                for r in 0..x.nrows() {
+                    let i = off + r;
+                    let v = col[r];
+                    if v != 0.0 {
+                        push(i, v, &mut row_idx, &mut val);
+                    }
+                    while e < e_end && self.extra[e].1 == i {
+                        push(i, self.extra[e].2, &mut row_idx, &mut val);
+                        e += 1;
+                    }
+                }
+            }
+            while e < e_end {
+                push(self.extra[e].1, self.extra[e].2, &mut row_idx, &mut val);
+                e += 1;
+            }
+            col_ptr.push(row_idx.len());
+        }
+        let sym = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        Ok(SparseColMat::new(sym, val))
+    }
 }
 
 /// Assemble the system matrices. Connectors named in `disable` are left out (e.g. the hand).
@@ -132,9 +215,10 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
     disable.extend(model.connectors.iter().filter(|c| !c.in_variant(&model.variant)).map(|c| c.name.clone()));
     let disable = &disable[..];
     let n = model.ndof;
-    let mut tk = Vec::new();
-    let mut tm = Vec::new();
-    let mut tc = Vec::new();
+    let mut tk = BlockAssembler::new(n);
+    let mut tm = BlockAssembler::new(n);
+    let mut tc = BlockAssembler::new(n);
+    let mut c_blocks: Vec<(usize, Mat<f64>)> = Vec::new();
     let mut blocks = Vec::new();
     let mut spin = Vec::new();
     let ref_ratio = model.reference_ratio();
@@ -142,8 +226,6 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
         let groups = groups_of(&p.se);
         let k = rotate_block(&p.se.k.to_faer(), &groups, &p.rot);
         let m = rotate_block(&p.se.m.to_faer(), &groups, &p.rot);
-        dense_triplets(&mut tk, p.offset, &k);
-        dense_triplets(&mut tm, p.offset, &m);
         let nr = k.nrows();
         let mut c = Mat::<f64>::zeros(nr, nr);
         if let Some([a, b]) = p.rayleigh {
@@ -166,7 +248,7 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
                 }
             }
         }
-        dense_triplets(&mut tc, p.offset, &c);
+        c_blocks.push((p.offset, c));
         let omega = model.body_omega(BodyRef::Part(pi));
         if omega.norm() > 0.0 {
             if let Some(rot) = &p.se.rotating {
@@ -197,11 +279,11 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
     for (ri, r) in model.rigid.iter().enumerate() {
         let o = r.offset;
         for d in 0..3 {
-            tm.push(Triplet::new(o + d, o + d, r.mass));
+            tm.add(o + d, o + d, r.mass);
         }
         for a in 0..3 {
             for b in 0..3 {
-                tm.push(Triplet::new(o + 3 + a, o + 3 + b, r.inertia[(a, b)]));
+                tm.add(o + 3 + a, o + 3 + b, r.inertia[(a, b)]);
             }
         }
         let omega = model.body_omega(BodyRef::Rigid(ri));
@@ -227,7 +309,7 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
                 for b in 0..6 {
                     let v: f64 = (0..3).map(|i| e(i, a) * e(i, b)).sum::<f64>() * pm.mass;
                     if v != 0.0 {
-                        tm.push(Triplet::new(d[a], d[b], v));
+                        tm.add(d[a], d[b], v);
                     }
                 }
             }
@@ -240,15 +322,20 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
         for (a, &da) in c.dofs.iter().enumerate() {
             for (b, &db) in c.dofs.iter().enumerate() {
                 if c.k[(a, b)] != 0.0 {
-                    tk.push(Triplet::new(da, db, c.k[(a, b)]));
+                    tk.add(da, db, c.k[(a, b)]);
                 }
                 if c.c[(a, b)] != 0.0 {
-                    tc.push(Triplet::new(da, db, c.c[(a, b)]));
+                    tc.add(da, db, c.c[(a, b)]);
                 }
             }
         }
     }
-    Ok(LinearSystem { n, k: sparse(n, &tk)?, m: sparse(n, &tm)?, c: sparse(n, &tc)?, spin, blocks, disabled: disable.to_vec() })
+    let kb: Vec<(usize, &Mat<f64>)> = blocks.iter().map(|b: &PartBlock| (b.offset, &b.k)).collect();
+    let mb: Vec<(usize, &Mat<f64>)> = blocks.iter().map(|b: &PartBlock| (b.offset, &b.m)).collect();
+    let cb: Vec<(usize, &Mat<f64>)> = c_blocks.iter().map(|(o, c)| (*o, c)).collect();
+    let (k, m, c) = (tk.finish(&kb)?, tm.finish(&mb)?, tc.finish(&cb)?);
+    drop((kb, mb, cb));
+    Ok(LinearSystem { n, k, m, c, spin, blocks, disabled: disable.to_vec() })
 }
 
 /// Modes at rest (undamped, speed zero) and the system projected on them.
@@ -300,7 +387,7 @@ pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> any
         let k = project(&sys.k, &phi);
         (f, phi, m == n, k)
     } else {
-        let opts = crate::eigen::lanczos::EigenOptions { n_modes: n_modes.max(1).min(n), sturm_check: false, tol: 1e-8, verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), ..Default::default() };
+        let opts = crate::eigen::lanczos::EigenOptions { n_modes: n_modes.max(1).min(n), sturm_check: false, tol: 1e-8, verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), residuals: false, reuse_analysis: true, ..Default::default() };
         let sol = crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?;
         // Lanczos returns M-orthonormal Ritz vectors of residual <= tol: the projected
         // stiffness is diag(lambda) to that accuracy, no n x nnz product needed.

@@ -524,10 +524,17 @@ fn order_block(dt: f64) -> usize {
 /// Order amplitudes of one signal over the reference rpm and the peak of every order (rpm
 /// refined by a parabola through the three points around the maximum).
 pub fn order_peaks(x: &[f64], dt: f64, rpm: &[f64], orders: &[(String, f64)]) -> anyhow::Result<(crate::signal::OrderTable, Vec<(f64, f64)>)> {
+    order_peaks_block(x, dt, rpm, orders, order_block(dt))
+}
+
+/// [`order_peaks`] with an analysis block of `block` samples (a power of two; a short
+/// run-up needs blocks shorter than the default 0.3 s, which would span a large part of
+/// its speed range).
+pub fn order_peaks_block(x: &[f64], dt: f64, rpm: &[f64], orders: &[(String, f64)], block: usize) -> anyhow::Result<(crate::signal::OrderTable, Vec<(f64, f64)>)> {
     let (a, b) = (rpm.first().copied().unwrap_or(0.0), rpm.last().copied().unwrap_or(0.0));
     let step = ((b - a).abs() / 280.0).max(1.0);
     let ks: Vec<f64> = orders.iter().map(|o| o.1).collect();
-    let table = crate::signal::order_analysis(x, dt, rpm, &OrderSettings::new(&ks, a, b, step, order_block(dt)))?;
+    let table = crate::signal::order_analysis(x, dt, rpm, &OrderSettings::new(&ks, a, b, step, block))?;
     let peaks = (0..ks.len())
         .map(|k| {
             let col = table.column(k);

@@ -167,7 +167,7 @@ mod tests {
         // Blocks 0..3, 3..103 (dense), 103..104, 104..300 (banded), 300..301, and an entry
         // (150, 120) inside the banded block.
         let mut t = Vec::new();
-        let mut sym = |i: usize, j: usize, v: f64, t: &mut Vec<Triplet<usize, usize, f64>>| {
+        let sym = |i: usize, j: usize, v: f64, t: &mut Vec<Triplet<usize, usize, f64>>| {
             t.push(Triplet::new(i, j, v));
             if i != j {
                 t.push(Triplet::new(j, i, v));
@@ -192,8 +192,10 @@ mod tests {
         sym(300, 300, 1.5, &mut t);
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(301, 301, &t).unwrap();
         let bd = BlockDiagonal::of(a.as_ref()).unwrap();
-        assert!(bd.n_blocks() >= 2 && bd.n_blocks() <= 4, "{} blocks", bd.n_blocks());
-        assert!(bd.dense_len() < 301 * 301 / 2);
+        // 0..3 merged into 3..103 (small blocks join their successor), 103..104 into
+        // 104..300, and the last 1 x 1: 103^2 + 197^2 + 1 entries.
+        assert_eq!(bd.n_blocks(), 3);
+        assert_eq!(bd.dense_len(), 103 * 103 + 197 * 197 + 1);
         let x = Mat::from_fn(301, 4, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
         let y = bd.times(x.as_ref(), faer::Par::Seq);
         let yd = a.to_dense() * &x;

@@ -138,7 +138,7 @@ pub enum Command {
     /// Diagnose the sim-to-real gap of a part: where the model departs from the measurement,
     /// which unmodelled effect explains it, how far the gap shrinks.
     Diagnose {
-        /// Part definition (.toml).
+        /// Part definition (.toml) or mesh (.inp with *MATERIAL, *ELASTIC, *DENSITY, *SOLID SECTION).
         model: PathBuf,
         /// Measured modes (TOML table with types, optional `mass_kg`; or UFF 55/58).
         #[arg(long)]

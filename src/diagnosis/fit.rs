@@ -5,7 +5,7 @@
 //! response to a position has several minima), and LM starts from the best two positions.
 
 use super::effects::{EffectKind, ParamSpec, PartContext};
-use super::gap::{Evaluation, evaluate, pair_with};
+use super::gap::{Evaluation, evaluate_modes, pair_with};
 use crate::updating::lm;
 use crate::updating::pairing::Target;
 use rayon::prelude::*;
@@ -23,8 +23,11 @@ pub struct Problem<'a> {
     pub sigma: Vec<f64>,
     /// Measured mass (kg), relative sigma and the refined / coarse mass ratio.
     pub mass: Option<(f64, f64, f64)>,
-    /// Model modes are computed up to this frequency (Hz).
+    /// Model modes are computed up to this frequency (Hz) for the nominal model.
     pub fmax_hz: f64,
+    /// Elastic modes solved per evaluation of a changed model (the nominal's count below
+    /// `fmax_hz` plus a margin).
+    pub n_modes: usize,
     /// Model evaluations done.
     pub evaluations: AtomicUsize,
 }
@@ -72,7 +75,7 @@ impl Problem<'_> {
     pub fn eval(&self, effects: &[EffectKind], values: &[Vec<f64>]) -> anyhow::Result<Evaluation> {
         self.evaluations.fetch_add(1, Ordering::Relaxed);
         let mesh = self.ctx.build(effects, values)?;
-        evaluate(&mesh, self.fmax_hz, false)
+        evaluate_modes(&mesh, self.n_modes)
     }
 }
 

@@ -21,10 +21,56 @@ pub struct Evaluation {
     pub shapes: Vec<Vec<f64>>,
 }
 
-/// Free-free modes of a mesh up to `fmax_hz`.
+impl Evaluation {
+    /// Number of elastic modes before collapsing double modes.
+    pub fn raw_mode_count(&self) -> usize {
+        self.modes.iter().map(|m| m.members.len().max(1)).sum()
+    }
+}
+
+/// Free-free modes of a mesh up to `fmax_hz` (the full modal analysis, with its Sturm check).
 pub fn evaluate(mesh: &Mesh, fmax_hz: f64, keep_shapes: bool) -> anyhow::Result<Evaluation> {
     let (rep, sh) = run_modal(mesh, &[], &ModalRequest { modes: None, fmax_hz: Some(fmax_hz) }, &|_| {})?;
     Ok(Evaluation { modes: collapse(&rep.modes), mass_kg: rep.mass_kg, shapes: if keep_shapes { sh.shapes } else { Vec::new() } })
+}
+
+/// The lowest `n_elastic` free-free modes of a mesh that differs from a checked nominal one
+/// only by the size of an effect (the fits' inner loop). The nominal was solved by [`evaluate`]
+/// with the Sturm check; here the count is fixed (the nominal's count below the frequency limit
+/// plus a margin), so neither the Sturm count at the limit nor the final Sturm check is
+/// needed: one factorization instead of three. The Lanczos tolerance 1e-8 (Ritz residual)
+/// puts the frequency error near 1e-16, far below the 1e-3 finite-difference steps.
+pub fn evaluate_modes(mesh: &Mesh, n_elastic: usize) -> anyhow::Result<Evaluation> {
+    use crate::modal::{family_order, mode_type::{AxisFrame, classify}};
+    let asm = crate::fe::assembly::assemble(mesh)?;
+    let used = mesh.used_nodes();
+    let keep: Vec<bool> = (0..mesh.dof_count()).map(|i| used[i / 3]).collect();
+    let free = crate::dof_partition::DofSubset::from_mask(&keep);
+    let (k, m) = if free.len() == mesh.dof_count() {
+        (asm.k, asm.m)
+    } else {
+        (crate::dof_partition::sub_block(&asm.k, &free, &free), crate::dof_partition::sub_block(&asm.m, &free, &free))
+    };
+    let opts = crate::eigen::EigenOptions { n_modes: n_elastic + 6, fmax_hz: None, sturm_check: false, tol: 1e-8, ..Default::default() };
+    let sol = crate::eigen::solve_generalized(&k, &m, &opts)?;
+    let frame = AxisFrame::from_points(&mesh.coords);
+    let mut reps = Vec::new();
+    for j in sol.rigid_body_modes..sol.eigenvalues.len() {
+        let col: Vec<f64> = (0..free.len()).map(|i| sol.vectors[(i, j)]).collect();
+        let u = free.expand(&col);
+        let t = classify(&mesh.coords, &u, &frame);
+        reps.push(crate::modal::ModeReport {
+            order: family_order(&t, false),
+            index: reps.len() + 1,
+            frequency_hz: sol.frequencies_hz[j],
+            kind: t.family.name().to_string(),
+            residual: sol.residuals[j],
+            wave_number: t.wave_number,
+            axial_nodes: t.axial_nodes,
+            type_share: t.share,
+        });
+    }
+    Ok(Evaluation { modes: collapse(&reps), mass_kg: asm.total_mass, shapes: Vec::new() })
 }
 
 /// The three numbers of a gap.

@@ -176,6 +176,8 @@ pub struct Prepared {
     pub mesh: crate::mesh::Mesh,
     /// Model frequencies are computed up to here (Hz).
     pub fmax_hz: f64,
+    /// How the refined model was made, and other notes for the report.
+    pub notes: Vec<String>,
 }
 
 /// Prepare a nominal part for diagnosis up to `fmax_meas_hz` (the highest measured frequency).
@@ -189,7 +191,31 @@ pub fn prepare(def: &PartDefinition, fmax_meas_hz: f64) -> anyhow::Result<Prepar
     let mut fine_def = fine_def;
     fine_def.refinement = r + 1;
     let fine = evaluate(&generate(&fine_def)?, fmax_hz, false).with_context(|| format!("modal analysis of part '{}' at refinement {}", def.name, r + 1))?;
-    Ok(Prepared { ctx, coarse, fine, mesh, fmax_hz })
+    let notes = vec![format!("discretization estimate: the part regenerated at refinement {}", r + 1)];
+    Ok(Prepared { ctx, coarse, fine, mesh, fmax_hz, notes })
+}
+
+/// Prepare a user's mesh (any origin) for diagnosis up to `fmax_meas_hz`. The refined model is
+/// the uniform subdivision of every quadratic element into 8 through its own shape functions
+/// (`mesh::refine::subdivide`): same geometry, finer interpolation.
+pub fn prepare_mesh(mesh: &crate::mesh::Mesh, name: &str, fmax_meas_hz: f64) -> anyhow::Result<Prepared> {
+    let ctx = PartContext::from_mesh(mesh, name)?;
+    let fmax_hz = 1.3 * fmax_meas_hz;
+    let coarse = evaluate(mesh, fmax_hz, true).with_context(|| format!("modal analysis of mesh '{name}'"))?;
+    let fine_mesh = crate::mesh::refine::subdivide(mesh).with_context(|| format!("refining mesh '{name}' for the discretization estimate"))?;
+    let fine = evaluate(&fine_mesh, fmax_hz, false).with_context(|| format!("modal analysis of the subdivided mesh '{name}' ({} DOF)", fine_mesh.dof_count()))?;
+    let notes = vec![
+        format!(
+            "discretization estimate: every element subdivided into 8 through its shape functions ({} -> {} DOF)",
+            mesh.dof_count(),
+            fine_mesh.dof_count()
+        ),
+        format!(
+            "part axis from the mass distribution: [{:.4}, {:.4}, {:.4}] through [{:.4}, {:.4}, {:.4}] m; positions along it {:.4}..{:.4} m; outer diameter {:.4} m, wall about {:.4} m",
+            ctx.axis[0], ctx.axis[1], ctx.axis[2], ctx.centre[0], ctx.centre[1], ctx.centre[2], ctx.z_min, ctx.z_max, ctx.outer_diameter, ctx.wall
+        ),
+    ];
+    Ok(Prepared { ctx, coarse, fine, mesh: mesh.clone(), fmax_hz, notes })
 }
 
 fn effect_params(ctx: &PartContext, e: EffectKind, v: &[f64], s: &[Option<f64>]) -> EffectReport {
@@ -202,41 +228,37 @@ fn effect_params(ctx: &PartContext, e: EffectKind, v: &[f64], s: &[Option<f64>])
             u.insert(k.into(), json!(x));
         }
     };
-    let part = json!({"part": ctx.def.name});
     let location = match e {
         EffectKind::YoungsModulus => {
-            let m = &ctx.def.materials[ctx.main_material];
             put("relative_change", v[0] - 1.0, sd(0));
-            put("youngs_modulus_pa", m.youngs_modulus * v[0], sd(0).map(|x| x * m.youngs_modulus));
-            json!({"part": ctx.def.name, "material": m.name})
+            put("youngs_modulus_pa", ctx.youngs_modulus * v[0], sd(0).map(|x| x * ctx.youngs_modulus));
+            json!({"part": ctx.name, "material": ctx.material_name})
         }
         EffectKind::Density => {
-            let m = &ctx.def.materials[ctx.main_material];
             put("relative_change", v[0] - 1.0, sd(0));
-            put("density_kg_m3", m.density * v[0], sd(0).map(|x| x * m.density));
-            json!({"part": ctx.def.name, "material": m.name})
+            put("density_kg_m3", ctx.density * v[0], sd(0).map(|x| x * ctx.density));
+            json!({"part": ctx.name, "material": ctx.material_name})
         }
         EffectKind::OuterDiameter => {
             put("outer_diameter_m", v[0], sd(0));
             put("relative_change", v[0] / ctx.outer_diameter - 1.0, sd(0).map(|x| x / ctx.outer_diameter));
             put("radial_shift_m", 0.5 * (v[0] - ctx.outer_diameter), sd(0).map(|x| 0.5 * x));
-            json!({"part": ctx.def.name, "surface": "outer"})
+            json!({"part": ctx.name, "surface": "outer"})
         }
         EffectKind::AddedMass => {
             put("mass_kg", v[0], sd(0));
             put("z_m", v[1], sd(1));
             // A ring mass: its centre lies on the part axis.
-            json!({"xyz_m": [0.0, 0.0, v[1]]})
+            json!({"xyz_m": ctx.point_on_axis(v[1]), "axis": ctx.axis})
         }
         EffectKind::LocalStiffnessLoss => {
             put("depth", v[0], sd(0));
             put("relative_change", -v[0], sd(0));
             put("z_centre_m", v[1], sd(1));
             let w = 0.5 * ctx.band_width();
-            json!({"z_range_m": [v[1] - w, v[1] + w]})
+            json!({"z_range_m": [v[1] - w, v[1] + w], "axis": ctx.axis})
         }
     };
-    let _ = part;
     EffectReport { name: e.name().into(), parameters: p, uncertainty: u, location, alternative_location: None }
 }
 
@@ -275,7 +297,10 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         let s = ((opts.mass_noise_pct / 100.0).powi(2) + (opts.discretization_share * dm).powi(2)).sqrt();
         (m, s, c)
     });
-    let prob = Problem { ctx, targets: tg.clone(), correction, sigma, mass, fmax_hz: prep.fmax_hz, evaluations: 0.into() };
+    // Modes solved per evaluation: up to the highest nominal mode paired with a measured one,
+    // plus a margin of four for modes that change order under an effect.
+    let n_modes = idx_c.iter().flat_map(|&j| prep.coarse.modes[j].members.iter().copied()).max().map(|m| m + 1).unwrap_or(0).max(idx_c.len()) + 4;
+    let prob = Problem { ctx, targets: tg.clone(), correction, sigma, mass, fmax_hz: prep.fmax_hz, n_modes, evaluations: 0.into() };
     let (r0, err0) = prob.residuals(&prep.coarse, None)?;
     let n = r0.len();
     let chi0: f64 = r0.iter().map(|x| x * x).sum();
@@ -320,7 +345,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     log(format!("nominal chi2 {chi0:.2} for {n} residuals (threshold {threshold:.2})"));
 
     let mut fits: Vec<Fit> = Vec::new();
-    let mut notes = Vec::new();
+    let mut notes = prep.notes.clone();
     let none_entry = RankEntry { effects: vec![], gap_after: gap_before, score: ranking::score(chi0, n, 0), chi2: chi0, parameters: vec![] };
     let mut ranking_list = vec![(none_entry, None::<usize>)];
     let fit_opts = FitOptions { good_enough_chi2: threshold, ..opts.fit.clone() };
@@ -478,7 +503,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     }
     let ranking_out: Vec<RankEntry> = ranking_list.into_iter().map(|x| x.0).collect();
     Ok(Diagnosis {
-        part: ctx.def.name.clone(),
+        part: ctx.name.clone(),
         gap_before,
         gap_before_raw,
         where_: rows,
@@ -569,12 +594,30 @@ pub fn diagnose_command(model: &Path, measured: &Path, effects: Option<&str>, no
         opts.noise_pct = n;
     }
     let ext = model.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-    if ext != "toml" {
-        return Err(crate::error::InputError::in_file(model, "diagnose needs a part TOML (generated part); meshes (.inp) and system TOMLs are not supported yet").into());
-    }
-    let def = read_part_toml(model)?;
     let meas = crate::updating::read_measurement(measured)?;
-    let d = diagnose(&def, &meas, &opts)?;
+    let d = match ext.as_str() {
+        "toml" => {
+            let def = read_part_toml(model)?;
+            diagnose(&def, &meas, &opts)?
+        }
+        "inp" => {
+            let loaded = crate::mesh::load::load_mesh(model, None)?;
+            let name = model.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "mesh".into());
+            let fmax = meas.modes.modes.iter().map(|m| m.frequency_hz).fold(0.0, f64::max);
+            if fmax <= 0.0 {
+                return Err(crate::error::InputError::in_file(measured, "no measured modes to diagnose against").into());
+            }
+            let mut prep = prepare_mesh(&loaded.mesh, &name, fmax).with_context(|| format!("preparing {}", model.display()))?;
+            if !loaded.fixed_dofs.is_empty() {
+                prep.notes.push(format!("{} *BOUNDARY DOFs of the deck are ignored: the part is diagnosed free-free, as it is measured", loaded.fixed_dofs.len()));
+            }
+            prep.notes.extend(loaded.warnings.iter().map(|w| format!("{}: {w}", model.display())));
+            diagnose_prepared(&prep, &meas, &opts)?
+        }
+        _ => {
+            return Err(crate::error::InputError::in_file(model, format!("diagnose needs a part TOML or a mesh .inp (with *MATERIAL), got '.{ext}'; system TOMLs are not supported yet")).into());
+        }
+    };
     if let Some(j) = json_out {
         let text = serde_json::to_string_pretty(&d)?;
         crate::atomic_write::write_atomic(j, text.as_bytes()).with_context(|| format!("writing {}", j.display()))?;

@@ -8,6 +8,7 @@ pub mod inp;
 pub mod load;
 pub mod model;
 pub mod quality;
+pub mod refine;
 pub mod transform;
 pub mod vtu;
 

@@ -51,7 +51,7 @@ pub fn evaluate_modes(mesh: &Mesh, n_elastic: usize) -> anyhow::Result<Evaluatio
     } else {
         (crate::dof_partition::sub_block(&asm.k, &free, &free), crate::dof_partition::sub_block(&asm.m, &free, &free))
     };
-    let opts = crate::eigen::EigenOptions { n_modes: n_elastic + 6, fmax_hz: None, sturm_check: false, tol: 1e-8, ..Default::default() };
+    let opts = crate::eigen::EigenOptions { n_modes: n_elastic + 6, fmax_hz: None, sturm_check: false, tol: 1e-8, verbose: std::env::var_os("ROTORCMS_EIGEN_VERBOSE").is_some(), ..Default::default() };
     let sol = crate::eigen::solve_generalized(&k, &m, &opts)?;
     let frame = AxisFrame::from_points(&mesh.coords);
     let mut reps = Vec::new();
@@ -102,7 +102,8 @@ impl GapSummary {
 pub struct WhereRow {
     /// Measured frequency (Hz).
     pub measured_hz: f64,
-    /// Paired model frequency (Hz), as computed on the diagnosed mesh.
+    /// Paired model frequency (Hz), corrected for the discretization error (the diagnosed
+    /// mesh's own value is `model_hz (1 + discretization_pct / 100)`).
     pub model_hz: f64,
     /// (model - measured)/measured, percent.
     pub error_pct: f64,
@@ -256,7 +257,12 @@ pub fn where_in_words(rows: &[WhereRow], fams: &[FamilyGap], noise_pct: f64, mas
     if let Some(worst) = rows.iter().max_by(|a, b| a.corrected_error_pct.abs().total_cmp(&b.corrected_error_pct.abs())) {
         s.push(format!(
             "largest gap: {} #{} at {:.1} Hz, {:+.2} % after the discretization correction ({:+.2} % raw)",
-            worst.kind, worst.order, worst.measured_hz, worst.corrected_error_pct, worst.error_pct
+            worst.kind,
+            worst.order,
+            worst.measured_hz,
+            worst.corrected_error_pct,
+            // Raw: the diagnosed mesh's own frequency, (1 + d)(1 + e) - 1.
+            100.0 * ((1.0 + worst.discretization_pct / 100.0) * (1.0 + worst.corrected_error_pct / 100.0) - 1.0)
         ));
     }
     if fams.len() > 1 {

@@ -594,6 +594,10 @@ pub fn diagnose_command(model: &Path, measured: &Path, effects: Option<&str>, no
         opts.noise_pct = n;
     }
     let ext = model.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    // The model is named first when both files are wrong: it is the command's main argument.
+    if !model.is_file() {
+        return Err(crate::error::InputError::in_file(model, "cannot read: no such file").into());
+    }
     let meas = crate::updating::read_measurement(measured)?;
     let d = match ext.as_str() {
         "toml" => {

@@ -574,7 +574,7 @@ pub fn solve_generalized_with(
     // product streams contiguous memory at several times the speed of the scattered sparse
     // one. An assembled system's M is block diagonal (one block per part), so only the
     // blocks are stored and multiplied.
-    let m_dense = super::spmm::BlockDiagonal::of(m).filter(|b| b.dense_len() <= 25_000_000 && m.compute_nnz() as f64 > 0.15 * b.dense_len() as f64);
+    let m_dense = super::spmm::BlockDiagonal::of(m, 25_000_000).filter(|b| m.compute_nnz() as f64 > 0.15 * b.dense_len() as f64);
     let mut ops = Ops { m, m_dense, factor, par: default_par(), n_solves: 0, t_solve: 0.0, t_orth: 0.0, t_rr: 0.0 };
 
     // Found eigenpairs (unsorted until assembled).

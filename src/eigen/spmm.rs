@@ -65,8 +65,10 @@ pub struct BlockDiagonal {
 const MIN_BLOCK: usize = 48;
 
 impl BlockDiagonal {
-    /// The block-diagonal form of `a` (both triangles stored); None when `a` is not square.
-    pub fn of(a: SparseColMatRef<'_, usize, f64>) -> Option<Self> {
+    /// The block-diagonal form of `a` (both triangles stored); None when `a` is not square or
+    /// its dense blocks would hold more than `max_dense_len` entries (checked before anything
+    /// is allocated: a part's mass matrix is one block of the whole dimension).
+    pub fn of(a: SparseColMatRef<'_, usize, f64>, max_dense_len: usize) -> Option<Self> {
         let n = a.nrows();
         if a.ncols() != n {
             return None;
@@ -97,6 +99,10 @@ impl BlockDiagonal {
                 Some(last) if last.1 - last.0 < MIN_BLOCK => last.1 = e,
                 _ => merged.push((s, e)),
             }
+        }
+        let dense_len: usize = merged.iter().map(|&(s, e)| (e - s) * (e - s)).sum();
+        if dense_len > max_dense_len {
+            return None;
         }
         let mut blocks: Vec<(usize, Mat<f64>)> = merged.iter().map(|&(s, e)| (s, Mat::zeros(e - s, e - s))).collect();
         let mut bi = 0;
@@ -191,7 +197,7 @@ mod tests {
         sym(150, 120, 0.25, &mut t);
         sym(300, 300, 1.5, &mut t);
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(301, 301, &t).unwrap();
-        let bd = BlockDiagonal::of(a.as_ref()).unwrap();
+        let bd = BlockDiagonal::of(a.as_ref(), usize::MAX).unwrap();
         // 0..3 merged into 3..103 (small blocks join their successor), 103..104 into
         // 104..300, and the last 1 x 1: 103^2 + 197^2 + 1 entries.
         assert_eq!(bd.n_blocks(), 3);
@@ -203,8 +209,10 @@ mod tests {
         // An entry that couples the first and the last index: one block.
         sym(300, 0, 0.1, &mut t);
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(301, 301, &t).unwrap();
-        let bd = BlockDiagonal::of(a.as_ref()).unwrap();
+        let bd = BlockDiagonal::of(a.as_ref(), usize::MAX).unwrap();
         assert_eq!(bd.n_blocks(), 1);
+        // Over the limit: refused before the 301^2 block is allocated.
+        assert!(BlockDiagonal::of(a.as_ref(), 301 * 301 - 1).is_none());
         let yd = a.to_dense() * &x;
         assert!((&bd.times(x.as_ref(), faer::Par::Seq) - &yd).norm_max() < 1e-12 * yd.norm_max());
     }

@@ -287,6 +287,35 @@ fn finite3(v: [f64; 3], file: &Path, what: &str) -> anyhow::Result<Vector3<f64>>
 }
 
 /// Skew matrix: skew(a) b = a x b.
+/// Relative kinematics L (6 x n entries as (dof, column)) of a placement: d = Rc^T [u_b(at) -
+/// u_a(at); theta_b - theta_a], u(at) = u - (at - node) x theta.
+pub(crate) fn relative_rows(a: &Attachment, b: &Attachment, at: Vector3<f64>, rc: &Matrix3<f64>) -> Vec<(usize, [f64; 6])> {
+    let mut out = Vec::new();
+    for (att, sign) in [(a, -1.0), (b, 1.0)] {
+        let Some(d) = att.dofs else { continue };
+        let r = at - att.node;
+        let mut e = Matrix6::<f64>::identity();
+        let sk = -skew(&r);
+        for i in 0..3 {
+            for j in 0..3 {
+                e[(i, 3 + j)] = sk[(i, j)];
+            }
+        }
+        let mut rt = Matrix6::<f64>::zeros();
+        for i in 0..3 {
+            for j in 0..3 {
+                rt[(i, j)] = rc[(j, i)];
+                rt[(3 + i, 3 + j)] = rc[(j, i)];
+            }
+        }
+        let l = rt * e * sign;
+        for j in 0..6 {
+            out.push((d[j], [l[(0, j)], l[(1, j)], l[(2, j)], l[(3, j)], l[(4, j)], l[(5, j)]]));
+        }
+    }
+    out
+}
+
 pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
@@ -835,32 +864,7 @@ impl SystemModel {
     #[allow(clippy::too_many_arguments)]
     fn element(&self, name: &str, law: &str, a: &Attachment, b: &Attachment, at: Vector3<f64>, rc: &Matrix3<f64>, k: &Matrix6<f64>, c: &Matrix6<f64>) -> LinearElement {
         // d = Rc^T [u_b(at) - u_a(at)] (6), u(at) = E u_node.
-        let mut dofs = Vec::new();
-        let mut cols: Vec<[f64; 6]> = Vec::new();
-        for (att, sign) in [(a, -1.0), (b, 1.0)] {
-            if let Some(d) = att.dofs {
-                let r = at - att.node;
-                let mut e = Matrix6::<f64>::identity();
-                let sk = -skew(&r);
-                for i in 0..3 {
-                    for j in 0..3 {
-                        e[(i, 3 + j)] = sk[(i, j)];
-                    }
-                }
-                let mut rt = Matrix6::<f64>::zeros();
-                for i in 0..3 {
-                    for j in 0..3 {
-                        rt[(i, j)] = rc[(j, i)];
-                        rt[(3 + i, 3 + j)] = rc[(j, i)];
-                    }
-                }
-                let l = rt * e * sign;
-                for j in 0..6 {
-                    dofs.push(d[j]);
-                    cols.push([l[(0, j)], l[(1, j)], l[(2, j)], l[(3, j)], l[(4, j)], l[(5, j)]]);
-                }
-            }
-        }
+        let (dofs, cols): (Vec<usize>, Vec<[f64; 6]>) = relative_rows(a, b, at, rc).into_iter().unzip();
         let n = dofs.len();
         let lm = faer::Mat::from_fn(6, n, |i, j| cols[j][i]);
         let km = faer::Mat::from_fn(6, 6, |i, j| k[(i, j)]);

@@ -213,35 +213,6 @@ fn sparse_add(a: &SparseColMat<usize, f64>, b: &SparseColMat<usize, f64>, sb: f6
     SparseColMat::try_new_from_triplets(n, n, &t).map_err(|e| anyhow::anyhow!("nonlinear basis: {e:?}"))
 }
 
-/// Relative kinematics L (6 x n entries as (dof, column)) of a placement: d = Rc^T [u_b(at) -
-/// u_a(at); theta_b - theta_a], u(at) = u - (at - node) x theta.
-fn relative_rows(a: &Attachment, b: &Attachment, at: Vector3<f64>, rc: &Matrix3<f64>) -> Vec<(usize, [f64; 6])> {
-    let mut out = Vec::new();
-    for (att, sign) in [(a, -1.0), (b, 1.0)] {
-        let Some(d) = att.dofs else { continue };
-        let r = at - att.node;
-        let mut e = Matrix6::<f64>::identity();
-        let sk = -super::model::skew(&r);
-        for i in 0..3 {
-            for j in 0..3 {
-                e[(i, 3 + j)] = sk[(i, j)];
-            }
-        }
-        let mut rt = Matrix6::<f64>::zeros();
-        for i in 0..3 {
-            for j in 0..3 {
-                rt[(i, j)] = rc[(j, i)];
-                rt[(3 + i, 3 + j)] = rc[(j, i)];
-            }
-        }
-        let l = rt * e * sign;
-        for j in 0..6 {
-            out.push((d[j], [l[(0, j)], l[(1, j)], l[(2, j)], l[(3, j)], l[(4, j)], l[(5, j)]]));
-        }
-    }
-    out
-}
-
 /// The rigid spin field psi of the kinematic tree per unit reference angle: every frame g
 /// turns by its relative speed ratio about its own axis through its origin, a body inherits
 /// the motions of all its ancestors. Modal coordinates of parts are zero.
@@ -449,7 +420,7 @@ impl NonlinearProblem {
         let keep: Vec<usize> = (0..phi.ncols()).filter(|&j| solved.basis.frequencies_hz.get(j).is_some_and(|f| *f <= f_cut)).collect();
         // Static modes: (K + sigma M)^-1 L^T e_i per nonlinear connector (the shift keeps a
         // free spin or a floating body solvable; it is far below every elastic mode).
-        let lrows: Vec<Vec<(usize, [f64; 6])>> = nl.iter().map(|p| relative_rows(&p.a, &p.b, p.at, &p.rc)).collect();
+        let lrows: Vec<Vec<(usize, [f64; 6])>> = nl.iter().map(|p| super::model::relative_rows(&p.a, &p.b, p.at, &p.rc)).collect();
         // Per contact set: unit resultant loads (3 forces, 3 moments about the pairs' centroid)
         // spread over its pairs, solved with the set tied (local compliance) and with it
         // removed (the core bit's rigid motion relative to the chuck: lift-off, tilt, slip).
@@ -623,7 +594,7 @@ impl NonlinearProblem {
         let drive = match &drive_p {
             None => None,
             Some((p, d)) => {
-                let rows = relative_rows(&p.a, &p.b, p.at, &p.rc);
+                let rows = super::model::relative_rows(&p.a, &p.b, p.at, &p.rc);
                 let mut row = vec![0.0; m];
                 for &(dof, lc) in &rows {
                     for j in 0..m {
@@ -1111,26 +1082,8 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
     let model = &solved.model;
     let file = &model.file;
     let ro = &opts.runup;
-    if !(ro.duration_s.is_finite() && ro.duration_s >= 0.0 && ro.hold_s.is_finite() && ro.hold_s >= 0.0 && ro.duration_s + ro.hold_s > 0.0) {
-        return Err(InputError::in_file(file, format!("run-up: --duration {} s (and hold {} s) must be >= 0 with a positive total", ro.duration_s, ro.hold_s)).into());
-    }
     let f_max = model.spec.analysis.f_max_hz;
-    let h = match ro.dt {
-        Some(d) => d,
-        None => {
-            if !(f_max.is_finite() && f_max > 0.0) {
-                return Err(InputError::in_file(file, format!("run-up: analysis.f_max_hz = {f_max} must be > 0 for the default step (or give --dt)")).into());
-            }
-            1.0 / (20.0 * f_max)
-        }
-    };
-    if !(h.is_finite() && h > 0.0) {
-        return Err(InputError::in_file(file, format!("run-up: --dt {h} s must be > 0")).into());
-    }
-    let t_end = ro.duration_s + ro.hold_s;
-    if t_end / h > 5.0e7 {
-        return Err(InputError::in_file(file, format!("run-up: {t_end} s at dt {h} s is more than 5e7 steps")).into());
-    }
+    let (h, t_end) = super::runup::time_grid(model, ro)?;
     let decim = match opts.dt_out {
         Some(d) if d.is_finite() && d > 0.0 => (d / h).round().max(1.0),
         _ if f_max > 0.0 => ((1.0 / (4.0 * f_max)) / h).floor().max(1.0),

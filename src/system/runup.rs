@@ -419,14 +419,10 @@ pub fn harmonic_response(s: &Solved, loads: &[RotatingLoad], omega_ref: f64) -> 
 }
 
 /// Integrate the run-up; no files written.
-pub fn simulate(s: &Solved, opts: &RunupOptions) -> anyhow::Result<RunupResult> {
-    let model = &s.model;
+/// The time step and end time of a run-up (linear or nonlinear), checked: duration and hold
+/// >= 0 with a positive total, the step `--dt` or 1/(20 f_max), at most 5e7 steps.
+pub fn time_grid(model: &SystemModel, opts: &RunupOptions) -> anyhow::Result<(f64, f64)> {
     let file = &model.file;
-    let [lo, hi] = model.spec.operating.speed_range_rpm;
-    let (from, to) = (opts.from_rpm.unwrap_or(lo), opts.to_rpm.unwrap_or(hi));
-    if !(from.is_finite() && to.is_finite() && from >= 0.0 && to >= 0.0) {
-        return Err(InputError::in_file(file, format!("run-up: --from {from} and --to {to} rpm must be finite and >= 0")).into());
-    }
     if !(opts.duration_s.is_finite() && opts.duration_s >= 0.0 && opts.hold_s.is_finite() && opts.hold_s >= 0.0 && opts.duration_s + opts.hold_s > 0.0) {
         return Err(InputError::in_file(file, format!("run-up: --duration {} s (and hold {} s) must be >= 0 with a positive total", opts.duration_s, opts.hold_s)).into());
     }
@@ -447,6 +443,19 @@ pub fn simulate(s: &Solved, opts: &RunupOptions) -> anyhow::Result<RunupResult> 
     if t_end / h > 5.0e7 {
         return Err(InputError::in_file(file, format!("run-up: {t_end} s at dt {h} s is more than 5e7 steps")).into());
     }
+    Ok((h, t_end))
+}
+
+pub fn simulate(s: &Solved, opts: &RunupOptions) -> anyhow::Result<RunupResult> {
+    let model = &s.model;
+    let file = &model.file;
+    let [lo, hi] = model.spec.operating.speed_range_rpm;
+    let (from, to) = (opts.from_rpm.unwrap_or(lo), opts.to_rpm.unwrap_or(hi));
+    if !(from.is_finite() && to.is_finite() && from >= 0.0 && to >= 0.0) {
+        return Err(InputError::in_file(file, format!("run-up: --from {from} and --to {to} rpm must be finite and >= 0")).into());
+    }
+    let f_max = model.spec.analysis.f_max_hz;
+    let (h, t_end) = time_grid(model, opts)?;
     let k_rpm = TAU / 60.0;
     let profile = Profile { w0: from * k_rpm, w1: to * k_rpm, t_ramp: opts.duration_s };
     let (loads, info) = rotating_loads(s, opts.imbalance, opts.tumble)?;

@@ -1,7 +1,7 @@
 //! Partitions of a DOF set (kept/removed, interior/boundary) and the sparse sub-blocks they cut
 //! from an assembled matrix: used to eliminate fixed DOFs and to split K into K_ii, K_ib.
 
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::SparseColMat;
 
 /// A map from the full DOF numbering to a subset, in increasing order.
 #[derive(Debug, Clone)]
@@ -61,23 +61,38 @@ pub fn sub_block(
     let col_ptr = a.symbolic().col_ptr();
     let row_idx = a.symbolic().row_idx();
     let val = a.val();
-    let mut trip = Vec::new();
-    for (jc, &j) in cols.full.iter().enumerate() {
+    // Straight into compressed columns (no triplet sort): each source column has distinct
+    // rows, so the picked entries of a column are distinct; they are sorted only when the
+    // row map does not preserve the order.
+    let mut cp = Vec::with_capacity(cols.len() + 1);
+    cp.push(0usize);
+    let mut ri: Vec<usize> = Vec::new();
+    let mut vals: Vec<f64> = Vec::new();
+    let mut buf: Vec<(usize, f64)> = Vec::new();
+    for &j in &cols.full {
+        buf.clear();
         for p in col_ptr[j]..col_ptr[j + 1] {
             let ir = rows.local[row_idx[p]];
             if ir != usize::MAX {
-                trip.push(Triplet::new(ir, jc, val[p]));
+                buf.push((ir, val[p]));
             }
         }
+        if !buf.windows(2).all(|w| w[0].0 < w[1].0) {
+            buf.sort_unstable_by_key(|e| e.0);
+        }
+        ri.extend(buf.iter().map(|e| e.0));
+        vals.extend(buf.iter().map(|e| e.1));
+        cp.push(ri.len());
     }
-    // Indices come from a valid matrix and are in range by construction.
-    SparseColMat::try_new_from_triplets(rows.len(), cols.len(), &trip)
-        .expect("sub-block indices are in range by construction")
+    // Indices come from a valid matrix and are in range and sorted by construction.
+    let sym = faer::sparse::SymbolicSparseColMat::new_checked(rows.len(), cols.len(), cp, None, ri);
+    SparseColMat::new(sym, vals)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use faer::sparse::Triplet;
 
     #[test]
     fn sub_block_picks_entries() {

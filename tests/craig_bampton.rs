@@ -222,3 +222,64 @@ fn residual_vectors_make_body_load_statics_exact() {
         assert!(worst < 1e-8 * umax, "{name}: {:.3e} of {:.3e}", worst, umax);
     }
 }
+
+/// The pinned split of the interior problem (an RBE3 seat's coupling clique carried as a
+/// low-rank Woodbury term instead of in the sparse factor) solves and counts like the direct
+/// Cholesky of the assembled K_ii: two RBE3 seats on the free block, so that only the
+/// averaged seat constraints hold the interior. Tolerances: solves 1e-8 relative (the split
+/// forms its answer as a difference of stiffness-sized terms, documented accuracy about 1e-9),
+/// Sturm counts exact, reduced frequencies 1e-9 relative.
+#[test]
+fn pinned_split_matches_the_direct_interior_factor() {
+    use rotorcms::reduction::craig_bampton::InteriorSolver;
+    let mesh = block();
+    let itf = vec![
+        Interface { name: "a".into(), kind: CouplingKind::Rbe3, nodes: nodes_at_x(&mesh, 0.0) },
+        Interface { name: "b".into(), kind: CouplingKind::Rbe3, nodes: nodes_at_x(&mesh, 4.0) },
+    ];
+    let cp = coupled_problem(&mesh, &itf, &[]).unwrap();
+    let mut keep = vec![true; cp.free.len()];
+    for i in &cp.transform.interfaces {
+        for &d in &i.dofs {
+            keep[cp.free.local[d]] = false;
+        }
+    }
+    let interior = rotorcms::dof_partition::DofSubset::from_mask(&keep);
+    let k_ii = rotorcms::dof_partition::sub_block(&cp.k, &interior, &interior);
+    let m_ii = rotorcms::dof_partition::sub_block(&cp.m, &interior, &interior);
+    let split = InteriorSolver::new(&cp, &interior, &k_ii).unwrap();
+    let direct = InteriorSolver::direct(&k_ii).unwrap();
+    let InteriorSolver::Split(pinned) = &split else { panic!("the two RBE3 seats should give the pinned split: {}", split.describe()) };
+    assert_eq!(pinned.rank_half(), 12);
+    let n = interior.len();
+    let b = faer::Mat::<f64>::from_fn(n, 3, |i, j| ((i * 7 + j * 13) % 17) as f64 - 8.0);
+    let (mut xs, mut xd) = (b.clone(), b.clone());
+    split.solve_in_place(xs.as_mut());
+    direct.solve_in_place(xd.as_mut());
+    let err = (&xs - &xd).norm_l2() / xd.norm_l2();
+    assert!(err < 1e-8, "split vs direct solve: {err:.2e}");
+    // Sturm counts between and around the fixed-interface eigenvalues.
+    let sol = rotorcms::eigen::lanczos::solve_generalized(&k_ii, &m_ii, &rotorcms::eigen::EigenOptions { n_modes: 8, ..Default::default() }).unwrap();
+    let l = &sol.eigenvalues;
+    // Shifts in clear gaps only (the square block has its bending modes in pairs).
+    let mut shifts = vec![0.5 * l[0], 1.5 * l[7]];
+    shifts.extend((0..7).filter(|&i| l[i + 1] - l[i] > 1e-3 * l[i]).map(|i| 0.5 * (l[i] + l[i + 1])));
+    assert!(shifts.len() >= 4, "eigenvalues {l:?}");
+    for sigma in shifts {
+        let want = rotorcms::eigen::lanczos::sturm_count(k_ii.as_ref(), m_ii.as_ref(), sigma).unwrap();
+        assert_eq!(pinned.sturm_count(sigma).unwrap(), want, "Sturm count at {sigma:e}");
+    }
+    // The reduction through the split equals the eigenvalues of the direct problem.
+    let se = reduce(
+        "block",
+        &mesh,
+        &itf,
+        &ReductionSettings { modes: ModeSelection::Count(6), clamp_nodes: vec![], frame_interface: None, spin_axis: None, residual_vectors: vec![] },
+        &|_| {},
+    )
+    .unwrap();
+    for (j, f) in se.modal_frequencies_hz.iter().enumerate() {
+        assert!(rel(*f, sol.frequencies_hz[j]) < 1e-9, "mode {j}: {f} vs {}", sol.frequencies_hz[j]);
+    }
+    assert!(rel(se.mass_reduced.mass, se.mass_full.mass) < 1e-10);
+}

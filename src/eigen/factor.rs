@@ -319,17 +319,22 @@ impl SymFactor {
     /// Solve A X = B in place for all columns of `rhs` (n x k).
     pub fn solve_in_place(&self, rhs: MatMut<'_, f64>) {
         let sym = &*self.symbolic.inner;
-        let req = sym.solve_in_place_scratch::<f64>(rhs.ncols(), self.par);
+        // Triangular solves are sequential: a supernodal solve with a few right-hand sides
+        // is memory-bound, and the parallel one synchronizes at every supernode (106k tube,
+        // 220 Lanczos solves: 11.2 s parallel vs 7.5 s sequential, and the spinning workers
+        // slowed the dense products that follow from 2.5 to 8.8 s).
+        let par = Par::Seq;
+        let req = sym.solve_in_place_scratch::<f64>(rhs.ncols(), par);
         let mut mem = MemBuffer::new(req);
         let stack = MemStack::new(&mut mem);
         match self.kind {
-            FactorKind::Llt => LltRef::new(sym, &self.values).solve_in_place_with_conj(Conj::No, rhs, self.par, stack),
-            FactorKind::Ldlt => LdltRef::new(sym, &self.values).solve_in_place_with_conj(Conj::No, rhs, self.par, stack),
+            FactorKind::Llt => LltRef::new(sym, &self.values).solve_in_place_with_conj(Conj::No, rhs, par, stack),
+            FactorKind::Ldlt => LdltRef::new(sym, &self.values).solve_in_place_with_conj(Conj::No, rhs, par, stack),
             FactorKind::Lblt => {
                 // SAFETY: perm_fwd/perm_inv were produced together by the LBLT factorization.
                 let perm = unsafe { faer::perm::PermRef::new_unchecked(&self.perm_fwd, &self.perm_inv, sym.nrows()) };
                 IntranodeLbltRef::new(sym, &self.values, &self.subdiag, perm)
-                    .solve_in_place_with_conj(Conj::No, rhs, self.par, stack)
+                    .solve_in_place_with_conj(Conj::No, rhs, par, stack)
             }
         }
     }

@@ -205,7 +205,7 @@ struct Ops<'a> {
     /// M as dense diagonal blocks when they are small and dense enough that dense products
     /// are far faster than the sparse one (assembled systems of dense superelement blocks).
     m_dense: Option<super::spmm::BlockDiagonal>,
-    factor: &'a SymFactor,
+    solve: &'a (dyn Fn(faer::MatMut<'_, f64>) + Sync),
     par: Par,
     n_solves: usize,
     t_solve: f64,
@@ -380,7 +380,7 @@ fn lanczos_run(
         // W = (K - sigma M)^-1 M V_new
         let mut wn = mvn.as_ref().subcols(0, bn).to_owned();
         let ts = Instant::now();
-        ops.factor.solve_in_place(wn.as_mut());
+        (ops.solve)(wn.as_mut());
         ops.t_solve += ts.elapsed().as_secs_f64();
         ops.n_solves += bn;
         w.as_mut().subcols_mut(p, bn).copy_from(wn.as_ref());
@@ -495,17 +495,74 @@ pub fn solve_generalized_with(
     opts: &EigenOptions,
     k_factor: Option<&SymFactor>,
 ) -> Result<EigenSolution> {
+    match k_factor {
+        Some(f) => solve_generalized_given(k, m, opts, Given::Factor(f)),
+        None => solve_generalized_given(k, m, opts, Given::Nothing),
+    }
+}
+
+/// The inverse of a positive definite K with its own Sturm count, for problems whose K is
+/// better not factored as one sparse matrix (see `reduction::pinned_interior`).
+pub trait InverseOperator: Sync {
+    /// Order of K.
+    fn order(&self) -> usize;
+    /// X <- K^-1 X.
+    fn solve_in_place(&self, rhs: faer::MatMut<'_, f64>);
+    /// Number of eigenvalues of K x = lambda M x below sigma.
+    fn sturm_count(&self, sigma: f64) -> Result<usize>;
+}
+
+/// [`solve_generalized`] with shift zero through a caller's [`InverseOperator`] of K: no
+/// factorization and no symbolic analysis of K here; the Sturm check asks the operator.
+pub fn solve_generalized_op(
+    k: &faer::sparse::SparseColMat<usize, f64>,
+    m: &faer::sparse::SparseColMat<usize, f64>,
+    opts: &EigenOptions,
+    op: &dyn InverseOperator,
+) -> Result<EigenSolution> {
+    solve_generalized_given(k, m, opts, Given::Operator(op))
+}
+
+/// What the caller provides for the shift-invert solves.
+enum Given<'a> {
+    Nothing,
+    Factor(&'a SymFactor),
+    Operator(&'a dyn InverseOperator),
+}
+
+fn solve_generalized_given(
+    k: &faer::sparse::SparseColMat<usize, f64>,
+    m: &faer::sparse::SparseColMat<usize, f64>,
+    opts: &EigenOptions,
+    given: Given<'_>,
+) -> Result<EigenSolution> {
     let (k, m) = (k.rb(), m.rb());
     let n = k.nrows();
     let par = default_par();
     let mut tm = EigenTimings::default();
     let t0 = Instant::now();
-    let analysis = if opts.reuse_analysis { super::factor::cached_analysis(k, m)? } else { std::sync::Arc::new(super::factor::Analysis::new(k, m)?) };
-    let (pat, sym) = (&analysis.pattern, &analysis.symbolic);
+    let analysis = match given {
+        Given::Operator(op) => {
+            if op.order() != n {
+                bail!("eigen: the given operator is of order {}, K of order {n}", op.order());
+            }
+            None
+        }
+        _ if opts.reuse_analysis => Some(super::factor::cached_analysis(k, m)?),
+        _ => Some(std::sync::Arc::new(super::factor::Analysis::new(k, m)?)),
+    };
+    let sturm_of = |sigma: f64| -> Result<usize> {
+        match (&given, &analysis) {
+            (Given::Operator(op), _) => op.sturm_count(sigma),
+            (_, Some(a)) => sturm_count_with(&a.pattern, &a.symbolic, k, m, sigma),
+            (_, None) => unreachable!("an analysis exists unless an operator is given"),
+        }
+    };
     tm.analyze = t0.elapsed().as_secs_f64();
     let lscale = lambda_scale(k, m);
     if opts.verbose {
-        eprintln!("eigen: n = {n}, factor nnz = {}, analyze {:.2} s, lambda_scale {lscale:.3e}", sym.factor_nnz(), tm.analyze);
+        let nnz = analysis.as_ref().map(|a| a.symbolic.factor_nnz().to_string()).unwrap_or_else(|| "(operator)".into());
+        eprintln!("eigen: n = {n}, factor nnz = {nnz}, analyze {:.2} s, lambda_scale {lscale:.3e}", tm.analyze);
     }
     // How many modes.
     let mut fmax_count = None;
@@ -514,15 +571,15 @@ pub fn solve_generalized_with(
             bail!("fmax_hz must be positive and finite, got {f}");
         }
         let t = Instant::now();
-        let c = sturm_count_with(&pat, &sym, k, m, hz_to_lambda(f))?;
+        let c = sturm_of(hz_to_lambda(f))?;
         tm.sturm += t.elapsed().as_secs_f64();
         fmax_count = Some(c);
     }
     let want = opts.n_modes.max(fmax_count.unwrap_or(0)).min(n);
-    let sigma = match (k_factor, opts.shift_hz) {
-        (Some(_), _) => 0.0,
-        (None, Some(f)) => hz_to_lambda(f),
-        (None, None) => -1e-8 * lscale,
+    let sigma = match (&given, opts.shift_hz) {
+        (Given::Factor(_) | Given::Operator(_), _) => 0.0,
+        (Given::Nothing, Some(f)) => hz_to_lambda(f),
+        (Given::Nothing, None) => -1e-8 * lscale,
     };
     if want == 0 {
         return Ok(EigenSolution {
@@ -538,33 +595,41 @@ pub fn solve_generalized_with(
         });
     }
     let t = Instant::now();
-    let owned_factor;
-    let factor: &SymFactor = if let Some(f) = k_factor {
-        if f.symbolic().n() != n {
-            bail!("eigen: the given factor is of order {}, K of order {n}", f.symbolic().n());
+    let owned_factor: SymFactor;
+    let solve: Box<dyn Fn(faer::MatMut<'_, f64>) + Sync + '_> = match &given {
+        Given::Operator(op) => Box::new(move |x: faer::MatMut<'_, f64>| op.solve_in_place(x)),
+        Given::Factor(f) => {
+            if f.symbolic().n() != n {
+                bail!("eigen: the given factor is of order {}, K of order {n}", f.symbolic().n());
+            }
+            Box::new(move |x: faer::MatMut<'_, f64>| f.solve_in_place(x))
         }
-        f
-    } else {
-    let a = pat.shifted(k, m, sigma)?;
-    // The shift must lie below the wanted modes (the lowest are sought as the largest
-    // theta), so K - sigma M must be positive definite.
-    owned_factor = match SymFactor::cholesky(&sym, a.rb()) {
-        Ok(f) => f,
-        Err(e) => match opts.shift_hz {
-            Some(f) => bail!(
-                "eigen: K - sigma M is not positive definite at the shift {f} Hz (sigma = {sigma:e}): \
-                 the shift must lie below the lowest mode, e.g. a negative shift ({e})"
-            ),
-            None => bail!("eigen: K - sigma M is not positive definite at the automatic shift sigma = {sigma:e}: \
-                 K may be indefinite or M not positive definite ({e})"),
-        },
-    };
-    drop(a);
-    &owned_factor
+        Given::Nothing => {
+            let Some(an) = &analysis else { unreachable!("an analysis exists unless an operator is given") };
+            let a = an.pattern.shifted(k, m, sigma)?;
+            // The shift must lie below the wanted modes (the lowest are sought as the largest
+            // theta), so K - sigma M must be positive definite.
+            owned_factor = match SymFactor::cholesky(&an.symbolic, a.rb()) {
+                Ok(f) => f,
+                Err(e) => match opts.shift_hz {
+                    Some(f) => bail!(
+                        "eigen: K - sigma M is not positive definite at the shift {f} Hz (sigma = {sigma:e}): \
+                         the shift must lie below the lowest mode, e.g. a negative shift ({e})"
+                    ),
+                    None => bail!(
+                        "eigen: K - sigma M is not positive definite at the automatic shift sigma = {sigma:e}: \
+                         K may be indefinite or M not positive definite ({e})"
+                    ),
+                },
+            };
+            drop(a);
+            let f = &owned_factor;
+            Box::new(move |x: faer::MatMut<'_, f64>| f.solve_in_place(x))
+        }
     };
     tm.factor = t.elapsed().as_secs_f64();
     if opts.verbose {
-        eprintln!("eigen: sigma = {sigma:.3e}, factor ({:?}) {:.2} s", factor.kind(), tm.factor);
+        eprintln!("eigen: sigma = {sigma:.3e}, factorization {:.2} s", tm.factor);
     }
     let block = if opts.block_size > 0 { opts.block_size } else { (want / 3).clamp(4, 12) };
     let tol = if opts.tol > 0.0 { opts.tol } else { 1e-10 };
@@ -575,12 +640,17 @@ pub fn solve_generalized_with(
     // one. An assembled system's M is block diagonal (one block per part), so only the
     // blocks are stored and multiplied.
     let m_dense = super::spmm::BlockDiagonal::of(m, 25_000_000).filter(|b| m.compute_nnz() as f64 > 0.15 * b.dense_len() as f64);
-    let mut ops = Ops { m, m_dense, factor, par: default_par(), n_solves: 0, t_solve: 0.0, t_orth: 0.0, t_rr: 0.0 };
+    let mut ops = Ops { m, m_dense, solve: &*solve, par: Par::Seq, n_solves: 0, t_solve: 0.0, t_orth: 0.0, t_rr: 0.0 };
 
     // Found eigenpairs (unsorted until assembled).
     let mut lambdas: Vec<f64> = Vec::new();
     let mut vecs = Mat::<f64>::zeros(n, 0);
-    let mut nev = (want + 1).min(n);
+    // A margin above the wanted count: the Sturm shift needs a clear gap above the cut, and
+    // axisymmetric parts have their modes in pairs, so `want + 1` often ends inside a pair and
+    // forced a second, deflated run (slow: the next modes converge from scratch in a small
+    // basis; 106k tube: 55 extra block iterations against 19 for the first 31 modes).
+    let margin = if opts.sturm_check { (want / 10).max(2) } else { 1 };
+    let mut nev = (want + margin).min(n);
     let mut sturm: Option<SturmCheck> = None;
     let max_attempts = 6;
     let mut attempt = 0;
@@ -625,7 +695,7 @@ pub fn solve_generalized_with(
             _ => (0.5 * (lambdas[c - 1] + lambdas[c]), c),
         };
         let t = Instant::now();
-        let count = sturm_count_with(&pat, &sym, k, m, sig_chk)?;
+        let count = sturm_of(sig_chk)?;
         tm.sturm += t.elapsed().as_secs_f64();
         let found = lambdas.iter().filter(|&&l| l < sig_chk).count();
         let _ = expected;
@@ -651,7 +721,7 @@ pub fn solve_generalized_with(
     }
     tm.n_solves = ops.n_solves;
     if opts.verbose {
-        eprintln!("eigen: lanczos time: solves {:.2} s, orthogonalization {:.2} s, Rayleigh-Ritz {:.2} s", ops.t_solve, ops.t_orth, ops.t_rr);
+        eprintln!("eigen: lanczos time: solves {:.2} s ({} vectors), orthogonalization {:.2} s, Rayleigh-Ritz {:.2} s; Sturm {:.2} s", ops.t_solve, ops.n_solves, ops.t_orth, ops.t_rr, tm.sturm);
     }
     drop(ops);
     let nret = want.min(lambdas.len());

@@ -59,6 +59,8 @@ pub struct ReduceReport {
     pub mass_reduced_kg: Option<f64>,
     /// Mass of the full mesh (kg).
     pub mass_full_kg: f64,
+    /// Fixed-interface (interfaces held) natural frequencies of the retained modes (Hz).
+    pub fixed_interface_hz: Vec<f64>,
     /// Interfaces: name, kind, boundary DOF count.
     pub interfaces: Vec<serde_json::Value>,
     /// Full vs reduced frequencies (free-free, or clamped), with `--verify`.
@@ -224,6 +226,7 @@ pub fn reduce_one(
         mass_kg: se.mass_full.mass,
         mass_reduced_kg: if input.settings.clamp_nodes.is_empty() { Some(se.mass_reduced.mass) } else { None },
         mass_full_kg: se.mass_full.mass,
+        fixed_interface_hz: se.modal_frequencies_hz.clone(),
         interfaces: se
             .interfaces
             .iter()

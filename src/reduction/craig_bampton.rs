@@ -137,6 +137,103 @@ pub struct Superelement {
     pub rotating: Option<super::rotating::RotatingInvariants>,
 }
 
+/// How the interior problem K_ii is solved: one sparse Cholesky factor, or the pinned split
+/// that keeps an RBE3 seat's coupling clique out of the factor (see
+/// [`super::pinned_interior`]).
+pub enum InteriorSolver {
+    /// Cholesky factor of the assembled K_ii.
+    Direct(SymFactor),
+    /// Pinned sparse factor plus low-rank coupling (Woodbury).
+    Split(super::pinned_interior::PinnedInterior),
+}
+
+impl InteriorSolver {
+    /// The split when the couplings have dependent DOFs and it applies, the direct factor
+    /// otherwise.
+    pub fn new(cp: &CoupledProblem, interior: &DofSubset, k_ii: &SparseColMat<usize, f64>) -> anyhow::Result<Self> {
+        let rows: super::pinned_interior::InteriorRows = cp
+            .transform
+            .rows
+            .iter()
+            .map(|row| {
+                row.iter()
+                    .filter_map(|&(c, v)| {
+                        let f = cp.free.local[c];
+                        if f == usize::MAX {
+                            return None;
+                        }
+                        let i = interior.local[f];
+                        (i != usize::MAX).then_some((i, v))
+                    })
+                    .collect()
+            })
+            .collect();
+        // ROTORCMS_DIRECT_INTERIOR=1 forces the direct factor (for comparisons).
+        let split = if std::env::var_os("ROTORCMS_DIRECT_INTERIOR").is_some() {
+            None
+        } else {
+            super::pinned_interior::PinnedInterior::new(&rows, interior.len(), &cp.k_orig, &cp.m_orig)?
+        };
+        if let Some(split) = split {
+            // Woodbury forms its answer as a difference: prove it on a load that excites
+            // everything (a deterministic pseudo-random vector) before trusting it.
+            let n = interior.len();
+            let mut state = 0x2545F4914F6CDD1Du64;
+            let b = Mat::<f64>::from_fn(n, 1, |_, _| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            });
+            let mut x = b.clone();
+            split.solve_in_place(x.as_mut());
+            let r = &b - crate::eigen::spmm::symmetric_times_block(k_ii.as_ref(), x.as_ref());
+            let rel = r.norm_l2() / b.norm_l2();
+            // The capacitance carries the condensed stiffness of the dependent DOFs as a
+            // difference of stiffness-sized numbers, so the split solve is accurate to about
+            // 1e-9 (106k tube: 1.9e-9) where the direct factor reaches 1e-13. That is ample
+            // for the eigenvectors (the Sturm count is exact either way); the constraint modes
+            // are refined against the assembled K_ii below.
+            if rel < 1e-7 {
+                if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
+                    eprintln!("reduce: pinned split accepted (residual {rel:.1e})");
+                }
+                return Ok(Self::Split(split));
+            }
+            if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
+                eprintln!("reduce: pinned split rejected (residual {rel:.1e}); direct factor");
+            }
+        }
+        Self::direct(k_ii)
+    }
+
+    /// The Cholesky factor of the assembled K_ii.
+    pub fn direct(k_ii: &SparseColMat<usize, f64>) -> anyhow::Result<Self> {
+        let symbolic = SymbolicFactor::analyze(k_ii.symbolic())?;
+        Ok(Self::Direct(SymFactor::cholesky(&symbolic, k_ii.as_ref())?))
+    }
+
+    /// X <- K_ii^-1 X.
+    pub fn solve_in_place(&self, x: faer::MatMut<'_, f64>) {
+        match self {
+            Self::Direct(f) => f.solve_in_place(x),
+            Self::Split(s) => s.solve_in_place(x),
+        }
+    }
+
+    /// One line for verbose output.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Direct(f) => format!("direct Cholesky, {} factor entries", f.symbolic().factor_nnz()),
+            Self::Split(s) => format!(
+                "pinned split, {} factor entries, rank-{} coupling",
+                s.factor_nnz(),
+                2 * s.rank_half()
+            ),
+        }
+    }
+}
+
 /// The intermediate full problem (couplings applied, clamps removed), kept for verification.
 pub struct CoupledProblem {
     /// The transform.
@@ -149,6 +246,9 @@ pub struct CoupledProblem {
     pub free: DofSubset,
     /// Mesh mass matrix (original numbering) for mass properties.
     pub m_orig: SparseColMat<usize, f64>,
+    /// Mesh stiffness matrix (original numbering), for the pinned split of the interior
+    /// problem ([`super::pinned_interior`]).
+    pub k_orig: SparseColMat<usize, f64>,
 }
 
 /// Build the coupled, clamped full problem of `mesh` with `interfaces`.
@@ -157,10 +257,16 @@ pub fn coupled_problem(
     interfaces: &[Interface],
     clamp_nodes: &[usize],
 ) -> anyhow::Result<CoupledProblem> {
+    let verbose = std::env::var_os("ROTORCMS_VERBOSE").is_some();
+    let t0 = std::time::Instant::now();
     let asm = crate::fe::assembly::assemble(mesh)?;
+    let t_asm = t0.elapsed().as_secs_f64();
     let tr = build_transform(mesh, interfaces)?;
     let kt = tr.transform_matrix(&asm.k);
     let mt = tr.transform_matrix(&asm.m);
+    if verbose {
+        eprintln!("reduce: assembly {t_asm:.2} s, coupling transform {:.2} s", t0.elapsed().as_secs_f64() - t_asm);
+    }
     let mut free_mask = vec![true; tr.n_new];
     for &n in clamp_nodes {
         for d in 0..3 {
@@ -188,7 +294,7 @@ pub fn coupled_problem(
     }
     let free = DofSubset::from_mask(&free_mask);
     let (k, m) = if free.len() == tr.n_new { (kt, mt) } else { (sub_block(&kt, &free, &free), sub_block(&mt, &free, &free)) };
-    Ok(CoupledProblem { transform: tr, k, m, free, m_orig: asm.m })
+    Ok(CoupledProblem { transform: tr, k, m, free, m_orig: asm.m, k_orig: asm.k })
 }
 
 fn sym_dense(a: &Mat<f64>) -> Mat<f64> {
@@ -197,7 +303,7 @@ fn sym_dense(a: &Mat<f64>) -> Mat<f64> {
 
 /// X^T A X for sparse A and dense X.
 fn project(a: &SparseColMat<usize, f64>, x: &Mat<f64>) -> Mat<f64> {
-    let ax = a * x;
+    let ax = crate::eigen::spmm::symmetric_times_block(a.as_ref(), x.as_ref());
     sym_dense(&(x.transpose() * &ax))
 }
 
@@ -208,7 +314,7 @@ fn project(a: &SparseColMat<usize, f64>, x: &Mat<f64>) -> Mat<f64> {
 fn project_stiffness_cb(k: &SparseColMat<usize, f64>, x: &Mat<f64>, b_rows: &[usize], i_rows: &[usize], nb: usize) -> Mat<f64> {
     let nr = x.ncols();
     let nm = nr - nb;
-    let kx = k * x;
+    let kx = crate::eigen::spmm::symmetric_times_block(k.as_ref(), x.as_ref());
     let mut kr = Mat::<f64>::zeros(nr, nr);
     for (b, &f) in b_rows.iter().enumerate() {
         for j in 0..nr {
@@ -243,7 +349,7 @@ fn add_residual_vectors(
     mesh: &Mesh,
     cp: &CoupledProblem,
     interior: &DofSubset,
-    fac: &SymFactor,
+    fac: &InteriorSolver,
     k_ii: &SparseColMat<usize, f64>,
     m_ii: &SparseColMat<usize, f64>,
     mut phi: Mat<f64>,
@@ -377,24 +483,39 @@ pub fn reduce(
     let k_ib = sub_block(&cp.k, &interior, &bset);
     let m_ii = sub_block(&cp.m, &interior, &interior);
     progress("factoring K_ii and computing constraint modes");
-    let symbolic = SymbolicFactor::analyze(k_ii.symbolic())?;
-    let fac = SymFactor::cholesky(&symbolic, k_ii.as_ref()).map_err(|e| {
+    let fac = InteriorSolver::new(&cp, &interior, &k_ii).map_err(|e| {
         anyhow::anyhow!(
             "part '{name}': the interior stiffness is not positive definite ({e}); the interfaces and clamps do not hold the part"
         )
     })?;
-    let mut psi = k_ib.to_dense();
+    if verbose {
+        eprintln!("reduce: interior solver: {}", fac.describe());
+    }
+    // Psi = -K_ii^-1 K_ib, with two steps of iterative refinement against the assembled K_ii
+    // (the split solver forms its answer as a difference; the static exactness of the
+    // reduction rests on these columns).
+    let kib = k_ib.to_dense();
+    let mut psi = kib.clone();
     fac.solve_in_place(psi.as_mut());
+    for _ in 0..2 {
+        let mut res = &kib - crate::eigen::spmm::symmetric_times_block(k_ii.as_ref(), psi.as_ref());
+        fac.solve_in_place(res.as_mut());
+        psi += res;
+    }
     let psi = -psi;
     progress("fixed-interface modes");
     let opts = match settings.modes {
-        ModeSelection::Count(n) => EigenOptions { n_modes: n, ..EigenOptions::default() },
-        ModeSelection::Cutoff(f) => EigenOptions { n_modes: 0, fmax_hz: Some(f), ..EigenOptions::default() },
+        ModeSelection::Count(n) => EigenOptions { n_modes: n, residuals: false, ..EigenOptions::default() },
+        ModeSelection::Cutoff(f) => EigenOptions { n_modes: 0, fmax_hz: Some(f), residuals: false, ..EigenOptions::default() },
     };
     let (phi, freqs) = if matches!(settings.modes, ModeSelection::Count(0)) {
         (Mat::<f64>::zeros(interior.len(), 0), Vec::new())
     } else {
-        let sol = solve_generalized_with(&k_ii, &m_ii, &EigenOptions { verbose, ..opts }, Some(&fac))?;
+        let eo = EigenOptions { verbose, ..opts };
+        let sol = match &fac {
+            InteriorSolver::Direct(f) => solve_generalized_with(&k_ii, &m_ii, &eo, Some(f))?,
+            InteriorSolver::Split(s) => crate::eigen::lanczos::solve_generalized_op(&k_ii, &m_ii, &eo, s)?,
+        };
         let mut keep = sol.eigenvalues.len();
         if let ModeSelection::Count(n) = settings.modes {
             keep = keep.min(n);

@@ -7,5 +7,6 @@ pub mod coupling;
 pub mod craig_bampton;
 pub mod dense;
 pub mod lazy_matrix;
+pub mod pinned_interior;
 pub mod recipe;
 pub mod rotating;

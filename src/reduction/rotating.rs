@@ -235,7 +235,7 @@ pub fn compute_with_mass(
     let nn = mesh.node_count();
     let nr = r.ncols();
     let ra: Vec<Mat<f64>> = (0..3).map(|a| Mat::from_fn(nn, nr, |i, j| r[(3 * i + a, j)])).collect();
-    let msr: Vec<Mat<f64>> = ra.iter().map(|x| &ms * x).collect();
+    let msr: Vec<Mat<f64>> = ra.iter().map(|x| crate::eigen::spmm::symmetric_times_block(ms.as_ref(), x.as_ref())).collect();
     // P_ba = P_ab^T: six products instead of nine.
     let mut p: Vec<super::lazy_matrix::LazyMatrix> = vec![Default::default(); 9];
     for a in 0..3 {

@@ -690,15 +690,19 @@ fn solve_generalized_given(
             }
             continue;
         };
-        let (sig_chk, expected) = match (fmax_count, opts.fmax_hz) {
-            (Some(cnt), Some(f)) if c == want && want == cnt => (hz_to_lambda(f), cnt),
-            _ => (0.5 * (lambdas[c - 1] + lambdas[c]), c),
+        // At fmax the inertia is already known from the count that set `want`: no second
+        // factorization at the same shift.
+        let (sig_chk, known) = match (fmax_count, opts.fmax_hz) {
+            (Some(cnt), Some(f)) if c == want && want == cnt => (hz_to_lambda(f), Some(cnt)),
+            _ => (0.5 * (lambdas[c - 1] + lambdas[c]), None),
         };
         let t = Instant::now();
-        let count = sturm_of(sig_chk)?;
+        let count = match known {
+            Some(cnt) => cnt,
+            None => sturm_of(sig_chk)?,
+        };
         tm.sturm += t.elapsed().as_secs_f64();
         let found = lambdas.iter().filter(|&&l| l < sig_chk).count();
-        let _ = expected;
         if opts.verbose {
             eprintln!("eigen: Sturm check at {sig_chk:.6e}: count {count}, found {found}");
         }

@@ -13,11 +13,10 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 use faer::linalg::matmul::matmul;
 use faer::sparse::SparseColMatRef;
-use faer::sparse::linalg::matmul::sparse_dense_matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
 use super::dense::symmetric_eigen;
-use super::factor::{ShiftedPattern, SymFactor, SymbolicFactor, default_par};
+use super::factor::{ShiftedPattern, SymFactor, SymbolicFactor};
 
 /// Options of [`solve_generalized`].
 #[derive(Clone, Debug)]
@@ -538,7 +537,6 @@ fn solve_generalized_given(
 ) -> Result<EigenSolution> {
     let (k, m) = (k.rb(), m.rb());
     let n = k.nrows();
-    let par = default_par();
     let mut tm = EigenTimings::default();
     let t0 = Instant::now();
     let analysis = match given {
@@ -736,8 +734,9 @@ fn solve_generalized_given(
     let mut kx = Mat::<f64>::zeros(n, nres);
     let mut mx = Mat::<f64>::zeros(n, nres);
     if nres > 0 {
-        sparse_dense_matmul(kx.as_mut(), Accum::Replace, k, vectors.as_ref(), 1.0, par);
-        sparse_dense_matmul(mx.as_mut(), Accum::Replace, m, vectors.as_ref(), 1.0, par);
+        // Full storage (see the doc): the gathered symmetric product, all vectors at once.
+        kx = super::spmm::symmetric_times_block(k, vectors.as_ref());
+        mx = super::spmm::symmetric_times_block(m, vectors.as_ref());
     }
     let residuals = (0..nret)
         .map(|j| {

@@ -173,21 +173,24 @@ pub fn classify(coords: &[[f64; 3]], u: &[f64], frame: &AxisFrame) -> ModeType {
         let ua = dot(ui, frame.axis);
         let ux = dot(ui, frame.e1);
         let uy = dot(ui, frame.e2);
-        let (ur, ut) = if r > 1e-6 * rmax {
-            (ux * th.cos() + uy * th.sin(), -ux * th.sin() + uy * th.cos())
-        } else {
+        if r <= 1e-6 * rmax {
             continue;
-        };
+        }
+        let (s1, c1) = th.sin_cos();
+        let (ur, ut) = (ux * c1 + uy * s1, -ux * s1 + uy * c1);
         let s = slice_of(z);
         count[s] += 1;
         let comps = [ur, ut, ua];
         total += ur * ur + ut * ut + ua * ua;
+        // cos(k th), sin(k th) by the angle-addition recurrence (one sin_cos per node instead
+        // of one per harmonic: this loop runs for every node of every mode of an update).
+        let (mut cs, mut sn) = (1.0f64, 0.0f64);
         for k in 0..=MAX_WAVE {
-            let (sn, cs) = ((k as f64) * th).sin_cos();
             for c in 0..3 {
                 cos_sum[s][c][k] += comps[c] * cs;
                 sin_sum[s][c][k] += comps[c] * sn;
             }
+            (cs, sn) = (cs * c1 - sn * s1, sn * c1 + cs * s1);
         }
     }
     if total <= 0.0 {

@@ -32,6 +32,31 @@ fn main() -> anyhow::Result<()> {
                 solved = Some((sys, basis));
             }
             let (sys, basis) = solved.unwrap();
+            // Rayleigh quotients x^T K x / x^T M x with the assembled matrices (independent of
+            // the solver's factorization) and the true relative residuals.
+            let kx = sys.k.as_ref() * &basis.phi;
+            let mx = sys.m.as_ref() * &basis.phi;
+            let kt = sys.k.as_ref().transpose().to_col_major()?;
+            let asym = (&kt.to_dense() - &sys.k.to_dense()).norm_max() / sys.k.to_dense().norm_max();
+            let mt = sys.m.as_ref().transpose().to_col_major()?;
+            let asym_m = (&mt.to_dense() - &sys.m.to_dense()).norm_max() / sys.m.to_dense().norm_max();
+            println!("variant {i}: asymmetry max|K - K^T| / max|K| = {asym:.2e}, of M {asym_m:.2e}");
+            let mut rq = Vec::new();
+            let mut res: f64 = 0.0;
+            for j in 0..basis.phi.ncols() {
+                let (x, k, m) = (basis.phi.col(j), kx.col(j), mx.col(j));
+                let xk: f64 = (0..sys.n).map(|i| x[i] * k[i]).sum();
+                let xm: f64 = (0..sys.n).map(|i| x[i] * m[i]).sum();
+                let l = xk / xm;
+                rq.push(rotorcms::eigen::lambda_to_hz(l));
+                let r: f64 = (0..sys.n).map(|i| (k[i] - l * m[i]).powi(2)).sum::<f64>().sqrt();
+                let nk: f64 = (0..sys.n).map(|i| k[i].powi(2)).sum::<f64>().sqrt();
+                let nm: f64 = (0..sys.n).map(|i| m[i].powi(2)).sum::<f64>().sqrt();
+                res = res.max(r / nk.max(l.abs() * nm));
+                if std::env::var_os("PROF8_RES").is_some() { eprintln!("mode {j}: lambda {l:.6e} |Kx| {nk:.3e} lambda|Mx| {:.3e} |r| {r:.3e}", l.abs() * nm); }
+            }
+            println!("rq {}", rq.iter().map(|f| format!("{f:.17e}")).collect::<Vec<_>>().join(" "));
+            println!("max true relative residual (Rayleigh quotient) {res:.2e}");
             let speeds: Vec<f64> = (0..60).map(|k| 8800.0 * k as f64 / 59.0).collect();
             let sv = Solved { model, sys, basis, timing_s: [0.0; 3] };
             for _ in 0..3 {

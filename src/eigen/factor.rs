@@ -42,6 +42,15 @@ impl SymbolicFactor {
             bail!("symbolic factorization: matrix is {}x{}, not square", pattern.nrows(), pattern.ncols());
         }
         let (amd_params, _hubs) = super::ordering::amd_control(pattern);
+        Self::analyze_with(pattern, amd_params)
+    }
+
+    /// [`SymbolicFactor::analyze`] with the given AMD parameters (e.g. no dense-row
+    /// detection for a matrix made of dense cliques, see [`super::dense_modes`]).
+    pub fn analyze_with(pattern: SymbolicSparseColMatRef<'_, usize>, amd_params: faer::sparse::linalg::amd::Control) -> Result<Self> {
+        if pattern.nrows() != pattern.ncols() {
+            bail!("symbolic factorization: matrix is {}x{}, not square", pattern.nrows(), pattern.ncols());
+        }
         let params = CholeskySymbolicParams {
             amd_params,
             // Always supernodal: dense kernels are much faster for 3D FE matrices, and
@@ -50,6 +59,26 @@ impl SymbolicFactor {
             ..Default::default()
         };
         let inner = factorize_symbolic_cholesky(pattern, Side::Lower, SymmetricOrdering::Amd, params)
+            .map_err(|e| anyhow!("symbolic Cholesky analysis failed: {e:?}"))?;
+        Ok(Self { inner: Arc::new(inner), col_ptr: Arc::new(pattern.col_ptr().to_vec()) })
+    }
+
+    /// Analyse with a given elimination order (`order[k]` = index eliminated k-th).
+    pub fn analyze_ordered(pattern: SymbolicSparseColMatRef<'_, usize>, order: &[usize]) -> Result<Self> {
+        let n = pattern.nrows();
+        if pattern.ncols() != n || order.len() != n {
+            bail!("symbolic factorization: matrix is {}x{}, order of length {}", n, pattern.ncols(), order.len());
+        }
+        let mut inv = vec![usize::MAX; n];
+        for (k, &i) in order.iter().enumerate() {
+            if i >= n || inv[i] != usize::MAX {
+                bail!("symbolic factorization: the order is not a permutation");
+            }
+            inv[i] = k;
+        }
+        let perm = faer::perm::PermRef::new_checked(order, &inv, n);
+        let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL, ..Default::default() };
+        let inner = factorize_symbolic_cholesky(pattern, Side::Lower, SymmetricOrdering::Custom(perm), params)
             .map_err(|e| anyhow!("symbolic Cholesky analysis failed: {e:?}"))?;
         Ok(Self { inner: Arc::new(inner), col_ptr: Arc::new(pattern.col_ptr().to_vec()) })
     }
@@ -136,6 +165,14 @@ impl SymFactor {
             Ok(f) => Ok(f),
             Err(_) => Self::indefinite(symbolic, a),
         }
+    }
+
+    /// An empty Cholesky factorization with the given parallelism, to be filled by
+    /// [`SymFactor::refactor_llt`].
+    pub fn empty_llt(symbolic: &SymbolicFactor, par: Par) -> Self {
+        let mut f = Self::empty(symbolic, FactorKind::Llt);
+        f.par = par;
+        f
     }
 
     fn empty(symbolic: &SymbolicFactor, kind: FactorKind) -> Self {

@@ -124,6 +124,16 @@ impl BlockDiagonal {
         self.blocks.iter().map(|(_, b)| b.nrows() * b.ncols()).sum()
     }
 
+    /// Order of the matrix.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Sum of the diagonal entries.
+    pub fn trace(&self) -> f64 {
+        self.blocks.iter().map(|(_, b)| (0..b.nrows()).map(|i| b[(i, i)]).sum::<f64>()).sum()
+    }
+
     /// Number of blocks.
     pub fn n_blocks(&self) -> usize {
         self.blocks.len()

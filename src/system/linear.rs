@@ -65,14 +65,15 @@ pub struct LinearSystem {
 
 /// T X T^T for a part: its 3-vectors (interface translations/rotations, contact nodes) rotate
 /// with the part placement `q`; modal coordinates do not.
-fn rotate_block(x: &Mat<f64>, groups: &[[usize; 3]], q: &Matrix3<f64>) -> Mat<f64> {
-    let mut y = x.clone();
+fn rotate_block(x: Mat<f64>, groups: &[[usize; 3]], q: &Matrix3<f64>) -> Mat<f64> {
+    let mut y = x;
     if (q - Matrix3::identity()).abs().max() < 1e-15 {
         return y;
     }
-    let n = x.nrows();
-    for g in groups {
-        for j in 0..n {
+    let n = y.nrows();
+    // Rows: column by column (contiguous memory; each entry gets the same arithmetic).
+    for j in 0..n {
+        for g in groups {
             let v = [y[(g[0], j)], y[(g[1], j)], y[(g[2], j)]];
             for a in 0..3 {
                 y[(g[a], j)] = q[(a, 0)] * v[0] + q[(a, 1)] * v[1] + q[(a, 2)] * v[2];
@@ -224,8 +225,8 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
     let ref_ratio = model.reference_ratio();
     for (pi, p) in model.parts.iter().enumerate() {
         let groups = groups_of(&p.se);
-        let k = rotate_block(&p.se.k.to_faer(), &groups, &p.rot);
-        let m = rotate_block(&p.se.m.to_faer(), &groups, &p.rot);
+        let k = rotate_block(p.se.k.to_faer(), &groups, &p.rot);
+        let m = rotate_block(p.se.m.to_faer(), &groups, &p.rot);
         let nr = k.nrows();
         let mut c = Mat::<f64>::zeros(nr, nr);
         if let Some([a, b]) = p.rayleigh {
@@ -254,12 +255,12 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
             if let Some(rot) = &p.se.rotating {
                 let e = p.rot * Vector3::from(rot.spin_axis);
                 let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
-                let g = rotate_block(&rot.gyro_inertial.to_faer(), &groups, &p.rot);
+                let g = rotate_block(rot.gyro_inertial.to_faer(), &groups, &p.rot);
                 let kw = if stress_stiffening {
                     match rot.stress_stiffening(rot.spin_axis) {
                         Some(ks) => {
                             let kw = &ks - rot.convective.to_faer();
-                            Some(rotate_block(&kw, &groups, &p.rot))
+                            Some(rotate_block(kw, &groups, &p.rot))
                         }
                         None => {
                             eprintln!("warning: part '{}' has no stress stiffening (no frame interface in its recipe); spin stiffening left out", p.name);
@@ -363,6 +364,28 @@ fn project(a: &SparseColMat<usize, f64>, phi: &Mat<f64>) -> Mat<f64> {
 }
 
 
+/// The lowest modes by [`crate::eigen::dense_modes`] (block Lanczos on K^-1 M with dense
+/// kernels) when the system is of the kind it is made for: M in dense diagonal blocks of at
+/// most 25 M entries, K positive definite. `None` otherwise
+/// (or with `ROTORCMS_EIGEN=lanczos` in the environment): the general sparse solver is used.
+fn dense_block_modes(sys: &LinearSystem, n_modes: usize) -> anyhow::Result<Option<crate::eigen::dense_modes::DenseModes>> {
+    if std::env::var("ROTORCMS_EIGEN").is_ok_and(|v| v == "lanczos") {
+        return Ok(None);
+    }
+    let Some(bd) = crate::eigen::spmm::BlockDiagonal::of(sys.m.as_ref(), 25_000_000) else {
+        return Ok(None);
+    };
+    let opts = crate::eigen::dense_modes::DenseModesOptions { n_modes, ..Default::default() };
+    let d = crate::eigen::dense_modes::lowest_modes(sys.k.as_ref(), sys.m.as_ref(), &bd, &opts)?;
+    if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
+        match &d {
+            Some(d) => eprintln!("dense_modes: n = {}, stiffness factor entries {}, basis {}, max residual {:.1e}", sys.n, d.factor_nnz, d.basis, d.residuals.iter().cloned().fold(0.0, f64::max)),
+            None => eprintln!("dense_modes: not applicable, general solver"),
+        }
+    }
+    Ok(d)
+}
+
 /// Modes at rest: all of them (dense) when the system has at most `full_limit` DOFs, else the
 /// `n_modes` lowest by shift-invert Lanczos; then the projection of every matrix on them.
 pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> anyhow::Result<ModalBasis> {
@@ -386,6 +409,10 @@ pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> any
         }
         let k = project(&sys.k, &phi);
         (f, phi, m == n, k)
+    } else if let Some(d) = dense_block_modes(sys, n_modes.max(1).min(n))? {
+        let m = d.vectors.ncols();
+        let k = Mat::from_fn(m, m, |i, j| if i == j { d.eigenvalues[i] } else { 0.0 });
+        (d.eigenvalues.iter().map(|&l| crate::eigen::lanczos::lambda_to_hz(l)).collect(), d.vectors, false, k)
     } else {
         let opts = crate::eigen::lanczos::EigenOptions { n_modes: n_modes.max(1).min(n), sturm_check: false, tol: 1e-8, verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), residuals: false, reuse_analysis: true, ..Default::default() };
         let sol = crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?;

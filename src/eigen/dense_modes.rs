@@ -388,7 +388,7 @@ mod tests {
         let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &tk).unwrap();
         let m = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &tm).unwrap();
         let bd = BlockDiagonal::of(m.as_ref(), usize::MAX).unwrap();
-        let opts = DenseModesOptions { n_modes: 12, block: 4, max_basis: n, ..Default::default() };
+        let opts = DenseModesOptions { n_modes: 12, block: 4, max_basis: n, tol: 1e-10 };
         let sol = lowest_modes(k.as_ref(), m.as_ref(), &bd, &opts).unwrap().expect("applies");
         let (lam, _) = crate::eigen::dense_generalized(k.to_dense().as_ref(), m.to_dense().as_ref()).unwrap();
         for (a, e) in sol.eigenvalues.iter().zip(&lam) {

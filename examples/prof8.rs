@@ -3,9 +3,9 @@
 //! the timings of assembly, modes, Campbell and the harmonic order responses (best of 3), and
 //! the modal frequencies at full precision (for accuracy comparisons between solver versions).
 use rotorcms::study;
-use rotorcms::system::commands::{SystemOptions, Solved, solve_loaded};
+use rotorcms::system::commands::Solved;
 use rotorcms::system::linear;
-use std::time::Instant;
+use rotorcms::study::outputs::thread_cpu_seconds as cpu;
 
 fn main() -> anyhow::Result<()> {
     let a: Vec<String> = std::env::args().collect();
@@ -17,15 +17,19 @@ fn main() -> anyhow::Result<()> {
     for i in idx {
         let v = &prep.variants[i];
         pool.install(|| -> anyhow::Result<()> {
-            let t = Instant::now();
+            let t = cpu();
             let model = prep.load(v, &cache)?;
-            let t_load = t.elapsed().as_secs_f64();
-            let opts = SystemOptions { cache_dir: cache.clone(), ..Default::default() };
+            let t_load = cpu() - t;
             let mut best = [f64::INFINITY; 4];
             let mut freqs = Vec::new();
             let mut solved = None;
             for _ in 0..3 {
-                let (sys, basis, [ta, tm]) = solve_loaded(&model, &opts, &|_| {})?;
+                let t = cpu();
+                let sys = linear::assemble(&model, model.spec.analysis.stress_stiffening, &[])?;
+                let ta = cpu() - t;
+                let t = cpu();
+                let basis = linear::modal_basis(&sys, model.spec.analysis.modes, model.spec.analysis.full_limit)?;
+                let tm = cpu() - t;
                 best[0] = best[0].min(ta);
                 best[1] = best[1].min(tm);
                 freqs = basis.frequencies_hz.clone();
@@ -60,16 +64,16 @@ fn main() -> anyhow::Result<()> {
             let speeds: Vec<f64> = (0..60).map(|k| 8800.0 * k as f64 / 59.0).collect();
             let sv = Solved { model, sys, basis, timing_s: [0.0; 3] };
             for _ in 0..3 {
-                let t = Instant::now();
+                let t = cpu();
                 let c = linear::campbell(&sv.model, &sv.basis, &speeds, None, sv.model.spec.analysis.f_max_hz)?;
-                best[2] = best[2].min(t.elapsed().as_secs_f64());
+                best[2] = best[2].min(cpu() - t);
                 std::hint::black_box(c);
-                let t = Instant::now();
+                let t = cpu();
                 let (loads, _) = rotorcms::system::runup::rotating_loads(&sv, true, true)?;
                 for &rpm in &speeds {
                     std::hint::black_box(rotorcms::system::runup::harmonic_response(&sv, &loads, rpm * std::f64::consts::TAU / 60.0)?);
                 }
-                best[3] = best[3].min(t.elapsed().as_secs_f64());
+                best[3] = best[3].min(cpu() - t);
             }
             println!("variant {i}: n = {}, modes {}; load {t_load:.3} s, assembly {:.3} s, modes {:.3} s, campbell {:.3} s, harmonic {:.3} s", sv.sys.n, freqs.len(), best[0], best[1], best[2], best[3]);
             println!("freqs {}", freqs.iter().map(|f| format!("{f:.17e}")).collect::<Vec<_>>().join(" "));

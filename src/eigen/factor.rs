@@ -46,7 +46,7 @@ impl SymbolicFactor {
     }
 
     /// [`SymbolicFactor::analyze`] with the given AMD parameters (e.g. no dense-row
-    /// detection for a matrix made of dense cliques, see [`super::dense_modes`]).
+    /// detection for a matrix made of dense cliques, see [`Analysis::new_clique_aware`]).
     pub fn analyze_with(pattern: SymbolicSparseColMatRef<'_, usize>, amd_params: faer::sparse::linalg::amd::Control) -> Result<Self> {
         if pattern.nrows() != pattern.ncols() {
             bail!("symbolic factorization: matrix is {}x{}, not square", pattern.nrows(), pattern.ncols());
@@ -500,6 +500,29 @@ impl Analysis {
         let symbolic = SymbolicFactor::analyze(pattern.pattern())?;
         Ok(Self { pattern, symbolic })
     }
+
+    /// Analyse the patterns of `k` and `m` for a matrix made of dense cliques (an assembly of
+    /// superelements): the ordering is the better (fewer factor entries) of AMD without
+    /// dense-row detection and the static minimum-degree order (ascending degree, then index).
+    ///
+    /// Why: AMD's default treats rows of degree above 10 sqrt(n) as dense and orders them
+    /// last, together. In an assembly of superelements every DOF of a large part is such a
+    /// row (its dense block), so the chuck's and the core bit's DOFs formed one trailing
+    /// dense block. The static degree order puts each part's DOFs that no connector touches
+    /// (their neighbours are their part's clique) before the connected ones: 4.55 M factor
+    /// entries against 4.87-4.90 M (AMD, with or without dense rows) for the default machine.
+    pub fn new_clique_aware(k: SparseColMatRef<'_, usize, f64>, m: SparseColMatRef<'_, usize, f64>) -> Result<Self> {
+        let pattern = ShiftedPattern::new(k, m)?;
+        let p = pattern.pattern();
+        let control = faer::sparse::linalg::amd::Control { dense: -1.0, ..Default::default() };
+        let amd = SymbolicFactor::analyze_with(p, control)?;
+        let deg = super::ordering::degrees(p);
+        let mut order: Vec<usize> = (0..p.nrows()).collect();
+        order.sort_by_key(|&j| (deg[j], j));
+        let by_degree = SymbolicFactor::analyze_ordered(p, &order)?;
+        let symbolic = if by_degree.factor_nnz() < amd.factor_nnz() { by_degree } else { amd };
+        Ok(Self { pattern, symbolic })
+    }
 }
 
 /// Analyses kept by [`cached_analysis`] (most recent last).
@@ -513,7 +536,14 @@ static ANALYSES: std::sync::Mutex<Vec<([u8; 32], Arc<Analysis>)>> = std::sync::M
 /// only, so a reused analysis gives bit-identical factorizations; the values of `k` and `m`
 /// are never part of it. Keeps the last few patterns (a design study has one per geometry).
 pub fn cached_analysis(k: SparseColMatRef<'_, usize, f64>, m: SparseColMatRef<'_, usize, f64>) -> Result<Arc<Analysis>> {
+    cached_analysis_with(k, m, false)
+}
+
+/// [`cached_analysis`], with [`Analysis::new_clique_aware`] when `clique_order` (the flag is
+/// part of the key).
+pub fn cached_analysis_with(k: SparseColMatRef<'_, usize, f64>, m: SparseColMatRef<'_, usize, f64>, clique_order: bool) -> Result<Arc<Analysis>> {
     let mut h = blake3::Hasher::new();
+    h.update(&[clique_order as u8]);
     let mut buf: Vec<u8> = Vec::with_capacity(1 << 16);
     let feed = |h: &mut blake3::Hasher, buf: &mut Vec<u8>, v: usize, flush: bool| {
         buf.extend_from_slice(&(v as u64).to_le_bytes());
@@ -540,7 +570,7 @@ pub fn cached_analysis(k: SparseColMatRef<'_, usize, f64>, m: SparseColMatRef<'_
         }
     }
     // Analysed outside the lock (two threads may both analyse a new pattern: same result).
-    let a = Arc::new(Analysis::new(k, m)?);
+    let a = Arc::new(if clique_order { Analysis::new_clique_aware(k, m)? } else { Analysis::new(k, m)? });
     if let Ok(mut list) = ANALYSES.lock() {
         if !list.iter().any(|(kk, _)| *kk == key) {
             if list.len() >= ANALYSES_KEPT {

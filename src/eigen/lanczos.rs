@@ -48,11 +48,23 @@ pub struct EigenOptions {
     /// variants): see [`super::factor::cached_analysis`]. The analysis is deterministic, so
     /// the results are the same bits either way.
     pub reuse_analysis: bool,
+    /// Order the factorization for a matrix of dense cliques (an assembly of superelements):
+    /// see [`super::factor::Analysis::new_clique_aware`]. Off: AMD.
+    pub clique_order: bool,
+    /// Start block `(K - sigma M)^-1 M r` (r seeded random) instead of `r`: without
+    /// components in the stiff directions (tied contact, stiff connectors: eigenvalues ~1e13
+    /// in an assembled system). A random start keeps them in every Ritz vector at the level
+    /// of the residual in the M norm, which K multiplies into a true residual
+    /// ||K x - lambda M x|| of 1e5 (measured on the default machine); one solve removes them.
+    pub start_inverse: bool,
+    /// Largest Lanczos basis before a thick restart (0 = automatic: max(3 nev, nev + 4 block)).
+    /// A larger basis converges in fewer passes over the factor for a fast-decaying spectrum.
+    pub max_basis: usize,
 }
 
 impl Default for EigenOptions {
     fn default() -> Self {
-        Self { n_modes: 10, fmax_hz: None, shift_hz: None, tol: 1e-10, sturm_check: true, block_size: 0, verbose: false, residuals: true, reuse_analysis: false }
+        Self { n_modes: 10, fmax_hz: None, shift_hz: None, tol: 1e-10, sturm_check: true, block_size: 0, verbose: false, residuals: true, reuse_analysis: false, clique_order: false, start_inverse: false, max_basis: 0 }
     }
 }
 
@@ -351,6 +363,8 @@ fn lanczos_run(
     locked_m: MatRef<'_, f64>,
     seed: u64,
     verbose: bool,
+    start_inverse: bool,
+    max_basis: usize,
 ) -> Result<RitzSet> {
     let n = ops.m.nrows();
     let nl = locked.ncols();
@@ -360,14 +374,20 @@ fn lanczos_run(
         return Ok(RitzSet { lambdas: Vec::new(), vectors: Mat::zeros(n, 0) });
     }
     let b = block.max(1).min(avail);
-    let cap = (3 * nev).max(nev + 4 * b).min(avail);
+    let cap = (3 * nev).max(nev + 4 * b).max(max_basis).min(avail);
     let mut rng = Rng(seed);
     let mut v = Mat::<f64>::zeros(n, cap);
     let mut mv = Mat::<f64>::zeros(n, cap);
     let mut w = Mat::<f64>::zeros(n, cap);
     let mut h = Mat::<f64>::zeros(cap, cap);
     let mut p = 0usize;
-    let (mut vn, mut mvn) = ops.orthonormalize(rng.mat(n, b), &[(locked, locked_m)], &mut rng);
+    let mut r0 = rng.mat(n, b);
+    if start_inverse {
+        r0 = ops.m_mul(r0.as_ref());
+        (ops.solve)(r0.as_mut());
+        ops.n_solves += b;
+    }
+    let (mut vn, mut mvn) = ops.orthonormalize(r0, &[(locked, locked_m)], &mut rng);
     let max_outer = 200;
     for it in 0..max_outer {
         // A partial block only happens when the basis is about to span the whole space.
@@ -548,7 +568,8 @@ fn solve_generalized_given(
             }
             None
         }
-        _ if opts.reuse_analysis => Some(super::factor::cached_analysis(k, m)?),
+        _ if opts.reuse_analysis => Some(super::factor::cached_analysis_with(k, m, opts.clique_order)?),
+        _ if opts.clique_order => Some(std::sync::Arc::new(super::factor::Analysis::new_clique_aware(k, m)?)),
         _ => Some(std::sync::Arc::new(super::factor::Analysis::new(k, m)?)),
     };
     let sturm_of = |sigma: f64| -> Result<usize> {
@@ -659,7 +680,7 @@ fn solve_generalized_given(
         let t = Instant::now();
         let locked_m = ops.m_mul(vecs.as_ref());
         let need = nev.saturating_sub(lambdas.len()).max(1);
-        let rs = lanczos_run(&mut ops, sigma, need, block, tol, vecs.as_ref(), locked_m.as_ref(), 0x5EED + attempt as u64, opts.verbose)?;
+        let rs = lanczos_run(&mut ops, sigma, need, block, tol, vecs.as_ref(), locked_m.as_ref(), 0x5EED + attempt as u64, opts.verbose, opts.start_inverse, opts.max_basis)?;
         tm.lanczos += t.elapsed().as_secs_f64();
         // Merge and sort by lambda.
         let mut all: Vec<(f64, Vec<f64>)> = Vec::new();
@@ -760,4 +781,75 @@ fn solve_generalized_given(
         lambda_scale: lscale,
         timings: tm,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::sparse::{SparseColMat, Triplet};
+
+    /// The options of an assembled system (clique-aware ordering, start block
+    /// (K - sigma M)^-1 M r, blocks of 16 in a large basis) on a small Craig-Bampton-like
+    /// system: two "parts" whose modal DOFs have diagonal stiffness and mass coupled to their
+    /// interface DOFs (M in dense diagonal blocks), joined by a spring, checked against the
+    /// dense generalized solver. Tolerance: eigenvalues to 1e-11 relative (Lanczos at tol
+    /// 1e-10 converges eigenvalues to about tol^2, the dense solver to round-off), true
+    /// residuals 1e-8, M-orthonormality 1e-12.
+    #[test]
+    fn assembled_system_options_equal_the_dense_solver() {
+        let nb = 6; // interface DOFs per part
+        let nm = 60; // modal DOFs per part
+        let np = nb + nm;
+        let n = 2 * np;
+        let mut tk = Vec::new();
+        let mut tm = Vec::new();
+        for p in 0..2 {
+            let o = p * np;
+            for i in 0..nb {
+                for j in 0..nb {
+                    let v = if i == j { 4.0e4 } else { -1.0e4 / (1.0 + (i + j) as f64) };
+                    tk.push(Triplet::new(o + i, o + j, v));
+                    let mvv = if i == j { 2.0 } else { 0.1 / (1.0 + (i + j) as f64) };
+                    tm.push(Triplet::new(o + i, o + j, mvv));
+                }
+            }
+            for r in 0..nm {
+                let i = o + nb + r;
+                tk.push(Triplet::new(i, i, 1.0e4 * (1.0 + r as f64 + p as f64 * 0.37).powi(2)));
+                tm.push(Triplet::new(i, i, 1.0));
+                for c in 0..nb {
+                    let v = 0.05 * (((r * 7 + c * 3 + p) % 11) as f64 - 5.0) / 5.0;
+                    tm.push(Triplet::new(i, o + c, v));
+                    tm.push(Triplet::new(o + c, i, v));
+                }
+            }
+        }
+        // Spring between interface DOF 0 of both parts, and a ground spring on part 0.
+        for (i, j, v) in [(0, 0, 3e3), (np, np, 3e3), (0, np, -3e3), (np, 0, -3e3), (1, 1, 1e3)] {
+            tk.push(Triplet::new(i, j, v));
+        }
+        let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &tk).unwrap();
+        let m = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &tm).unwrap();
+        let (lam, _) = crate::eigen::dense_generalized(k.to_dense().as_ref(), m.to_dense().as_ref()).unwrap();
+        let opts = EigenOptions { n_modes: 12, sturm_check: false, clique_order: true, start_inverse: true, block_size: 4, max_basis: 100, ..Default::default() };
+        let sol = solve_generalized(&k, &m, &opts).unwrap();
+        assert_eq!(sol.eigenvalues.len(), 12);
+        for (a, e) in sol.eigenvalues.iter().zip(&lam) {
+            assert!((a - e).abs() <= 1e-11 * e.abs(), "{a} vs {e}");
+        }
+        let x = &sol.vectors;
+        let mx = m.as_ref() * x;
+        let kx = k.as_ref() * x;
+        let g = x.transpose() * &mx;
+        assert!((&g - Mat::<f64>::identity(12, 12)).norm_max() < 1e-12);
+        for j in 0..12 {
+            let r: f64 = (0..n).map(|i| (kx[(i, j)] - sol.eigenvalues[j] * mx[(i, j)]).powi(2)).sum::<f64>().sqrt();
+            let s: f64 = (0..n).map(|i| kx[(i, j)].powi(2)).sum::<f64>().sqrt();
+            assert!(r <= 1e-8 * s, "mode {j}: residual {r} of {s}");
+        }
+        // The clique-aware ordering is never worse than AMD on this pattern.
+        let amd = crate::eigen::factor::Analysis::new(k.as_ref(), m.as_ref()).unwrap();
+        let cl = crate::eigen::factor::Analysis::new_clique_aware(k.as_ref(), m.as_ref()).unwrap();
+        assert!(cl.symbolic.factor_nnz() <= amd.symbolic.factor_nnz() + n, "{} vs {}", cl.symbolic.factor_nnz(), amd.symbolic.factor_nnz());
+    }
 }

@@ -2,7 +2,6 @@
 //! reusable sparse symmetric factorizations, and a dense reference solver.
 
 pub mod dense;
-pub mod dense_modes;
 pub mod factor;
 pub mod spmm;
 pub mod lanczos;

@@ -364,28 +364,6 @@ fn project(a: &SparseColMat<usize, f64>, phi: &Mat<f64>) -> Mat<f64> {
 }
 
 
-/// The lowest modes by [`crate::eigen::dense_modes`] (block Lanczos on K^-1 M with dense
-/// kernels) when the system is of the kind it is made for: M in dense diagonal blocks of at
-/// most 25 M entries, K positive definite. `None` otherwise
-/// (or with `ROTORCMS_EIGEN=lanczos` in the environment): the general sparse solver is used.
-fn dense_block_modes(sys: &LinearSystem, n_modes: usize) -> anyhow::Result<Option<crate::eigen::dense_modes::DenseModes>> {
-    if std::env::var("ROTORCMS_EIGEN").is_ok_and(|v| v == "lanczos") {
-        return Ok(None);
-    }
-    let Some(bd) = crate::eigen::spmm::BlockDiagonal::of(sys.m.as_ref(), 25_000_000) else {
-        return Ok(None);
-    };
-    let opts = crate::eigen::dense_modes::DenseModesOptions { n_modes, ..Default::default() };
-    let d = crate::eigen::dense_modes::lowest_modes(sys.k.as_ref(), sys.m.as_ref(), &bd, &opts)?;
-    if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
-        match &d {
-            Some(d) => eprintln!("dense_modes: n = {}, stiffness factor entries {}, basis {}, max residual {:.1e}", sys.n, d.factor_nnz, d.basis, d.residuals.iter().cloned().fold(0.0, f64::max)),
-            None => eprintln!("dense_modes: not applicable, general solver"),
-        }
-    }
-    Ok(d)
-}
-
 /// Modes at rest: all of them (dense) when the system has at most `full_limit` DOFs, else the
 /// `n_modes` lowest by shift-invert Lanczos; then the projection of every matrix on them.
 pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> anyhow::Result<ModalBasis> {
@@ -409,12 +387,25 @@ pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> any
         }
         let k = project(&sys.k, &phi);
         (f, phi, m == n, k)
-    } else if let Some(d) = dense_block_modes(sys, n_modes.max(1).min(n))? {
-        let m = d.vectors.ncols();
-        let k = Mat::from_fn(m, m, |i, j| if i == j { d.eigenvalues[i] } else { 0.0 });
-        (d.eigenvalues.iter().map(|&l| crate::eigen::lanczos::lambda_to_hz(l)).collect(), d.vectors, false, k)
     } else {
-        let opts = crate::eigen::lanczos::EigenOptions { n_modes: n_modes.max(1).min(n), sturm_check: false, tol: 1e-8, verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), residuals: false, reuse_analysis: true, ..Default::default() };
+        // An assembly of superelements: K - sigma M is a union of dense part blocks (the
+        // clique-aware ordering), stiff connectors and tied contact (the start block
+        // (K - sigma M)^-1 M r), and the spectrum of the inverse decays fast, so blocks of 16
+        // and a basis of up to 400 columns converge without a restart (measured fastest of
+        // block 10, 12, 16, 20 on the default machine, 3350 DOFs, 30 modes).
+        let opts = crate::eigen::lanczos::EigenOptions {
+            n_modes: n_modes.max(1).min(n),
+            sturm_check: false,
+            tol: 1e-8,
+            verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(),
+            residuals: false,
+            reuse_analysis: true,
+            clique_order: true,
+            start_inverse: true,
+            block_size: 16,
+            max_basis: 400,
+            ..Default::default()
+        };
         let sol = crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?;
         // Lanczos returns M-orthonormal Ritz vectors of residual <= tol: the projected
         // stiffness is diag(lambda) to that accuracy, no n x nnz product needed.

@@ -65,14 +65,15 @@ pub struct LinearSystem {
 
 /// T X T^T for a part: its 3-vectors (interface translations/rotations, contact nodes) rotate
 /// with the part placement `q`; modal coordinates do not.
-fn rotate_block(x: &Mat<f64>, groups: &[[usize; 3]], q: &Matrix3<f64>) -> Mat<f64> {
-    let mut y = x.clone();
+fn rotate_block(x: Mat<f64>, groups: &[[usize; 3]], q: &Matrix3<f64>) -> Mat<f64> {
+    let mut y = x;
     if (q - Matrix3::identity()).abs().max() < 1e-15 {
         return y;
     }
-    let n = x.nrows();
-    for g in groups {
-        for j in 0..n {
+    let n = y.nrows();
+    // Rows: column by column (contiguous memory; each entry gets the same arithmetic).
+    for j in 0..n {
+        for g in groups {
             let v = [y[(g[0], j)], y[(g[1], j)], y[(g[2], j)]];
             for a in 0..3 {
                 y[(g[a], j)] = q[(a, 0)] * v[0] + q[(a, 1)] * v[1] + q[(a, 2)] * v[2];
@@ -224,8 +225,8 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
     let ref_ratio = model.reference_ratio();
     for (pi, p) in model.parts.iter().enumerate() {
         let groups = groups_of(&p.se);
-        let k = rotate_block(&p.se.k.to_faer(), &groups, &p.rot);
-        let m = rotate_block(&p.se.m.to_faer(), &groups, &p.rot);
+        let k = rotate_block(p.se.k.to_faer(), &groups, &p.rot);
+        let m = rotate_block(p.se.m.to_faer(), &groups, &p.rot);
         let nr = k.nrows();
         let mut c = Mat::<f64>::zeros(nr, nr);
         if let Some([a, b]) = p.rayleigh {
@@ -254,12 +255,12 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
             if let Some(rot) = &p.se.rotating {
                 let e = p.rot * Vector3::from(rot.spin_axis);
                 let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
-                let g = rotate_block(&rot.gyro_inertial.to_faer(), &groups, &p.rot);
+                let g = rotate_block(rot.gyro_inertial.to_faer(), &groups, &p.rot);
                 let kw = if stress_stiffening {
                     match rot.stress_stiffening(rot.spin_axis) {
                         Some(ks) => {
                             let kw = &ks - rot.convective.to_faer();
-                            Some(rotate_block(&kw, &groups, &p.rot))
+                            Some(rotate_block(kw, &groups, &p.rot))
                         }
                         None => {
                             eprintln!("warning: part '{}' has no stress stiffening (no frame interface in its recipe); spin stiffening left out", p.name);
@@ -387,7 +388,24 @@ pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> any
         let k = project(&sys.k, &phi);
         (f, phi, m == n, k)
     } else {
-        let opts = crate::eigen::lanczos::EigenOptions { n_modes: n_modes.max(1).min(n), sturm_check: false, tol: 1e-8, verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), residuals: false, reuse_analysis: true, ..Default::default() };
+        // An assembly of superelements: K - sigma M is a union of dense part blocks (the
+        // clique-aware ordering), stiff connectors and tied contact (the start block
+        // (K - sigma M)^-1 M r), and the spectrum of the inverse decays fast, so blocks of 16
+        // and a basis of up to 400 columns converge without a restart (measured fastest of
+        // block 10, 12, 16, 20 on the default machine, 3350 DOFs, 30 modes).
+        let opts = crate::eigen::lanczos::EigenOptions {
+            n_modes: n_modes.max(1).min(n),
+            sturm_check: false,
+            tol: 1e-8,
+            verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(),
+            residuals: false,
+            reuse_analysis: true,
+            clique_order: true,
+            start_inverse: true,
+            block_size: 16,
+            max_basis: 400,
+            ..Default::default()
+        };
         let sol = crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?;
         // Lanczos returns M-orthonormal Ritz vectors of residual <= tol: the projected
         // stiffness is diag(lambda) to that accuracy, no n x nnz product needed.

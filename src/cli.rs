@@ -115,7 +115,7 @@ pub enum Command {
     },
     /// Correlate a model (part TOML) with measured modes (UFF 55/58 or a TOML table).
     Correlate {
-        /// Part definition (.toml).
+        /// Part definition or system file (.toml).
         model: PathBuf,
         /// Measured modes.
         #[arg(long)]
@@ -134,6 +134,9 @@ pub enum Command {
         /// Write the result as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Superelement cache (system models).
+        #[arg(long, default_value = "reductions/cache")]
+        cache: PathBuf,
     },
     /// Diagnose the sim-to-real gap of a part: where the model departs from the measurement,
     /// which unmodelled effect explains it, how far the gap shrinks.
@@ -782,9 +785,14 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             print!("{}", crate::updating::correlate_command(&model, &measured)?);
             Ok(())
         }
-        Command::Update { model, measured, params, json } => {
-            let r = crate::updating::update_command(&model, &measured, &params, json.as_deref())?;
-            print!("{}", crate::updating::format_update(&r));
+        Command::Update { model, measured, params, json, cache } => {
+            if crate::updating::system::is_system_file(&model)? {
+                let r = crate::updating::system::update_system_command(&model, &measured, &params, json.as_deref(), &cache)?;
+                print!("{}", crate::updating::system::format_system_update(&r));
+            } else {
+                let r = crate::updating::update_command(&model, &measured, &params, json.as_deref())?;
+                print!("{}", crate::updating::format_update(&r));
+            }
             if let Some(p) = json {
                 println!("wrote {}", p.display());
             }

@@ -412,6 +412,13 @@ impl SystemModel {
 
     /// [`SystemModel::load`] from text; `path` names the file in errors and anchors relative paths.
     pub fn from_str(text: &str, path: &Path, cache_dir: &Path, variant: Option<&str>, progress: &dyn Fn(&str)) -> anyhow::Result<SystemModel> {
+        Self::from_str_reusing(text, path, cache_dir, variant, progress, None)
+    }
+
+    /// [`SystemModel::from_str`], taking the superelement and mesh of every part whose name
+    /// and recipe (as written in the file) are the same as in `reuse` from there instead of
+    /// the cache (model updating: connector parameters do not re-read parts).
+    pub fn from_str_reusing(text: &str, path: &Path, cache_dir: &Path, variant: Option<&str>, progress: &dyn Fn(&str), reuse: Option<&SystemModel>) -> anyhow::Result<SystemModel> {
         let spec: SystemFile = toml::from_str(text).map_err(|e| {
             let line = crate::error::toml_error_line(text, &e).unwrap_or(0);
             let msg = match table_context(text, line) {
@@ -489,6 +496,25 @@ impl SystemModel {
             .zip(jobs.into_par_iter())
             .map(|(p, job)| {
                 let t0 = std::time::Instant::now();
+                let same = reuse.and_then(|r| {
+                    let i = r.spec.parts.iter().position(|q| q.name == p.name && q.recipe == p.recipe)?;
+                    (r.file.parent() == path.parent()).then(|| &r.parts[i])
+                });
+                if let Some(old) = same {
+                    return Ok(PartBody {
+                        name: p.name.clone(),
+                        frame: job.frame,
+                        se: old.se.clone(),
+                        mesh: old.mesh.clone(),
+                        rot: job.rot,
+                        origin: job.origin,
+                        offset: 0,
+                        rayleigh: p.rayleigh,
+                        modal_damping: p.modal_damping,
+                        cache: "reused".into(),
+                        time_s: t0.elapsed().as_secs_f64(),
+                    });
+                }
                 let opts = crate::reduction::command::ReduceOptions { cache_dir: cache_dir.to_path_buf(), ..Default::default() };
                 let input = crate::reduction::command::resolve_input(&job.recipe, &opts).map_err(|e| e.context(format!("part '{}' of {}", p.name, path.display())))?;
                 let warn = |w: &str| eprintln!("warning: part '{}': {w}", p.name);

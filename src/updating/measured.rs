@@ -29,12 +29,16 @@ pub fn parse_measurement_toml(text: &str, path: &Path) -> Result<UpdateMeasureme
         mode_type: Option<String>,
         order: Option<u32>,
         weight: Option<f64>,
+        /// Real shape at the system sensors named by `sensors` (system updating).
+        shape: Option<Vec<f64>>,
     }
     #[derive(serde::Deserialize)]
     #[serde(deny_unknown_fields)]
     struct Table {
         units: Option<String>,
         mass_kg: Option<f64>,
+        /// Sensor names of the system file the shapes are given at (system updating).
+        sensors: Option<Vec<String>>,
         #[serde(default)]
         mode: Vec<Mode>,
     }
@@ -68,7 +72,15 @@ pub fn parse_measurement_toml(text: &str, path: &Path) -> Result<UpdateMeasureme
         if !(w.is_finite() && w >= 0.0) {
             return Err(InputError::in_file(path, format!("mode {}: weight {w} must be >= 0", k + 1)));
         }
-        rows.push((MeasuredMode { frequency_hz: m.frequency_hz, damping_ratio: m.damping_ratio, mode_type: m.mode_type, order: m.order, shape: Vec::new() }, w));
+        let shape: Vec<num_complex::Complex64> = m.shape.unwrap_or_default().into_iter().map(|x| num_complex::Complex64::new(x, 0.0)).collect();
+        let ns = t.sensors.as_ref().map_or(0, |s| s.len());
+        if !shape.is_empty() && shape.len() != ns {
+            return Err(InputError::in_file(path, format!("mode {}: shape has {} values for {ns} sensors (give `sensors = [..]` at the top, one name per shape value)", k + 1, shape.len())));
+        }
+        if shape.iter().any(|z| !z.re.is_finite()) {
+            return Err(InputError::in_file(path, format!("mode {}: shape values must be finite", k + 1)));
+        }
+        rows.push((MeasuredMode { frequency_hz: m.frequency_hz, damping_ratio: m.damping_ratio, mode_type: m.mode_type, order: m.order, shape }, w));
     }
     rows.sort_by(|a, b| a.0.frequency_hz.total_cmp(&b.0.frequency_hz));
     let weights: Vec<f64> = rows.iter().map(|r| r.1).collect();
@@ -87,6 +99,24 @@ pub fn read_measurement(path: &Path) -> anyhow::Result<UpdateMeasurement> {
         return Ok(parse_measurement_toml(&text, path)?);
     }
     Ok(UpdateMeasurement { modes: read_measured(path)?, mass_kg: None, weights: None })
+}
+
+/// The `sensors = [..]` list of a measured-modes TOML (names of system sensors at which the
+/// `shape` values of the modes are given); empty for other files or when absent.
+pub fn read_sensor_names(path: &Path) -> anyhow::Result<Vec<String>> {
+    if !path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| InputError::in_file(path, format!("cannot read: {e}")))?;
+    let v: toml::Table = toml::from_str(&text).map_err(|e| InputError::in_file(path, e.message().trim().to_string()))?;
+    match v.get("sensors") {
+        None => Ok(Vec::new()),
+        Some(toml::Value::Array(a)) => a
+            .iter()
+            .map(|x| x.as_str().map(str::to_string).ok_or_else(|| InputError::in_file(path, "sensors: expected a list of sensor names").into()))
+            .collect(),
+        Some(_) => Err(InputError::in_file(path, "sensors: expected a list of sensor names").into()),
+    }
 }
 
 /// The TOML text of a measurement (for writing synthetic test data).

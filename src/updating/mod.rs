@@ -8,6 +8,7 @@ pub mod lm;
 pub mod measured;
 pub mod pairing;
 pub mod params;
+pub mod system;
 
 pub use measured::{UpdateMeasurement, read_measurement};
 pub use params::{ParamKind, Parameter, Scale, apply, current_value, get_field, parse_params, read_params, set_field};

@@ -27,6 +27,17 @@ pub enum ParamKind {
         /// Material name.
         material: String,
     },
+    /// A numeric field of a system file, by the design-study path (`connector.NAME.FIELD[i]`,
+    /// `rigid_body.NAME.mass`, `part.NAME.rayleigh[1]`, `part.NAME.mesh.KEY...`; see
+    /// `study::apply`). With `factor = true` the parameter is a dimensionless factor on the
+    /// field's value in the file (a whole array, e.g. a bearing's force table), start 1.
+    System {
+        /// Study path.
+        path: String,
+        /// The value is a factor on the file's value.
+        #[serde(default)]
+        factor: bool,
+    },
 }
 
 /// How the optimizer sees a parameter: log scale keeps it positive and makes steps relative.
@@ -69,8 +80,37 @@ impl Parameter {
             ParamKind::Geometry { .. } => "m",
             ParamKind::YoungsModulus { .. } => "Pa",
             ParamKind::Density { .. } => "kg/m^3",
+            ParamKind::System { factor: true, .. } => "1",
+            ParamKind::System { .. } => "SI",
         }
     }
+}
+
+/// The optional `[options]` table of `PARAMS.toml` (system updating; part updates take the
+/// defaults of `UpdateOptions` and reject the table's system-only keys silently unused).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamsOptions {
+    /// Maximum LM iterations.
+    pub max_iterations: Option<usize>,
+    /// Relative finite-difference step in the scaled parameters.
+    pub fd_step: Option<f64>,
+    /// |correlation| above which two parameters are flagged.
+    pub correlation_limit: Option<f64>,
+    /// Weight of the damping residuals (zeta_model - zeta_meas)/zeta_meas; 0 or absent: the
+    /// measured damping ratios are not used.
+    pub damping_weight: Option<f64>,
+    /// Smallest MAC (at the sensors) accepted for a pair (default 0.6).
+    pub mac_min: Option<f64>,
+    /// Relative frequency window of MAC pairing (default 0.3: model modes within +-30 %).
+    pub frequency_window: Option<f64>,
+    /// System variant (default: the file's `operating.variant`).
+    pub variant: Option<String>,
+    /// Connectors to leave out.
+    #[serde(default)]
+    pub without: Vec<String>,
+    /// Number of system modes at rest (default: the file's `analysis.modes`).
+    pub modes: Option<usize>,
 }
 
 #[derive(Deserialize)]
@@ -79,11 +119,18 @@ struct ParamsFile {
     #[serde(default)]
     units: Option<String>,
     #[serde(default)]
+    options: ParamsOptions,
+    #[serde(default)]
     parameter: Vec<Parameter>,
 }
 
 /// Parse `PARAMS.toml` text; `path` is used in messages.
 pub fn parse_params(text: &str, path: &Path) -> Result<Vec<Parameter>, InputError> {
+    parse_params_with_options(text, path).map(|p| p.0)
+}
+
+/// Parse `PARAMS.toml` text with its `[options]` table.
+pub fn parse_params_with_options(text: &str, path: &Path) -> Result<(Vec<Parameter>, ParamsOptions), InputError> {
     let line_at = |off: usize| text[..off.min(text.len())].matches('\n').count() + 1;
     let f: ParamsFile = toml::from_str(text).map_err(|e| match e.span() {
         Some(s) => InputError::at_line(path, line_at(s.start), e.message().trim().to_string()),
@@ -121,13 +168,37 @@ pub fn parse_params(text: &str, path: &Path) -> Result<Vec<Parameter>, InputErro
             return Err(InputError::in_file(path, format!("{who}: lower {l} must be < upper {u}")));
         }
     }
-    Ok(f.parameter)
+    let o = &f.options;
+    for (what, v, ok) in [
+        ("fd_step", o.fd_step, o.fd_step.is_none_or(|x| x.is_finite() && x > 0.0 && x < 0.5)),
+        ("correlation_limit", o.correlation_limit, o.correlation_limit.is_none_or(|x| x > 0.0 && x < 1.0)),
+        ("damping_weight", o.damping_weight, o.damping_weight.is_none_or(|x| x.is_finite() && x >= 0.0)),
+        ("mac_min", o.mac_min, o.mac_min.is_none_or(|x| (0.0..=1.0).contains(&x))),
+        ("frequency_window", o.frequency_window, o.frequency_window.is_none_or(|x| x.is_finite() && x > 0.0)),
+    ] {
+        if !ok {
+            return Err(InputError::in_file(path, format!("options: {what} = {} is out of range", v.unwrap_or(f64::NAN))));
+        }
+    }
+    if o.modes == Some(0) {
+        return Err(InputError::in_file(path, "options: modes must be >= 1"));
+    }
+    Ok((f.parameter, f.options))
 }
 
 /// Read a `PARAMS.toml` file.
 pub fn read_params(path: &Path) -> Result<Vec<Parameter>, InputError> {
+    read_params_with_options(path).map(|p| p.0)
+}
+
+/// Read a `PARAMS.toml` file with its `[options]` table.
+pub fn read_params_with_options(path: &Path) -> Result<(Vec<Parameter>, ParamsOptions), InputError> {
     let text = std::fs::read_to_string(path).map_err(|e| InputError::in_file(path, format!("cannot read: {e}")))?;
-    parse_params(&text, path)
+    parse_params_with_options(&text, path)
+}
+
+fn system_kind_error(def: &PartDefinition, p: &Parameter) -> InputError {
+    InputError::Entity(format!("part '{}': parameter '{}' has kind = \"system\", which applies to a system file, not to a part definition", def.name, p.name))
 }
 
 /// One step of a dotted path: a key with an optional 1-based index ("segment[2]").
@@ -203,6 +274,7 @@ pub fn current_value(def: &PartDefinition, p: &Parameter) -> Result<f64, InputEr
         ParamKind::Geometry { path } => get_field(def, path)?,
         ParamKind::YoungsModulus { material } => Some(def.materials[material_index(def, material)?].youngs_modulus),
         ParamKind::Density { material } => Some(def.materials[material_index(def, material)?].density),
+        ParamKind::System { .. } => return Err(system_kind_error(def, p)),
     };
     v.ok_or_else(|| {
         InputError::Entity(format!("part '{}': parameter '{}' refers to an unset field: give `initial`", def.name, p.name))
@@ -223,6 +295,7 @@ pub fn apply(def: &PartDefinition, params: &[Parameter], values: &[f64]) -> Resu
                 let i = material_index(&d, material)?;
                 d.materials[i].density = x;
             }
+            ParamKind::System { .. } => return Err(system_kind_error(def, p)),
         }
     }
     Ok(d)

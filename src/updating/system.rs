@@ -1,0 +1,706 @@
+//! Updating a system model (a system file such as `substructures/coring_tool.toml`) against
+//! measured modes at rest: parameters are addressed by design-study paths (`study::apply`),
+//! each evaluation edits the system tree, rebuilds the model (parts whose recipe is unchanged
+//! are taken from the nominal model in memory, `part.NAME.mesh.*` parameters re-reduce through
+//! the superelement cache), assembles it and solves the modes at rest as `rotorcms modes`
+//! does. Residuals are the relative frequency errors of the paired modes (pairing by MAC at
+//! the sensors when the measurement gives shapes, else by the given order, the type, or the
+//! nearest frequency) and optionally the relative damping-ratio errors; the search, the
+//! sensitivities and the identifiability report are those of part updating.
+
+use super::lm;
+use super::params::{ParamKind, Parameter, ParamsOptions, Scale};
+use super::{CorrelatedPair, IterationRecord, PairResult, ParameterResult, UpdateResult, max_abs, rms};
+use crate::ema::MeasuredModes;
+use crate::error::InputError;
+use crate::study::ParamValue;
+use crate::study::apply::{self, FieldPath, MeshBase};
+use crate::system::SystemModel;
+use crate::system::commands::{SystemOptions, solve_loaded};
+use crate::system::linear;
+use anyhow::Context;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::fmt::Write;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Is the TOML at `path` a system file (arrays `[[part]]`/`[[connector]]`/`[[rigid_body]]`)
+/// rather than a part definition (a `[part]` table)?
+pub fn is_system_file(path: &Path) -> anyhow::Result<bool> {
+    let text = std::fs::read_to_string(path).map_err(|e| InputError::in_file(path, format!("cannot read: {e}")))?;
+    let t: toml::Table = toml::from_str(&text).map_err(|e| InputError::in_file(path, e.message().trim().to_string()))?;
+    Ok(t.get("part").is_some_and(|v| v.is_array()) || t.contains_key("connector") || t.contains_key("rigid_body"))
+}
+
+/// One measured/model pair of a system update, beyond [`PairResult`].
+#[derive(Debug, Clone, Serialize)]
+pub struct SystemPair {
+    /// Measured frequency (Hz).
+    pub measured_hz: f64,
+    /// 1-based index of the paired system mode at rest, before and after.
+    pub mode_before: usize,
+    /// After.
+    pub mode_after: usize,
+    /// MAC at the sensors before and after (None without measured shapes).
+    pub mac_before: Option<f64>,
+    /// After.
+    pub mac_after: Option<f64>,
+    /// Measured damping ratio.
+    pub damping_measured: Option<f64>,
+    /// Model damping ratio of the paired mode before and after.
+    pub damping_before: f64,
+    /// After.
+    pub damping_after: f64,
+}
+
+/// The result of a system update: the part-update result (same JSON keys) plus the system's.
+#[derive(Debug, Clone, Serialize)]
+pub struct SystemUpdateResult {
+    /// Frequencies, parameters, sensitivity and identifiability.
+    #[serde(flatten)]
+    pub base: UpdateResult,
+    /// "system".
+    pub model_kind: String,
+    /// System name.
+    pub system: String,
+    /// Variant solved.
+    pub variant: String,
+    /// How modes were paired: "mac", "order", "type" or "frequency".
+    pub pairing: String,
+    /// Sensors of the measured shapes.
+    pub sensors: Vec<String>,
+    /// Weight of the damping residuals (0: not used).
+    pub damping_weight: f64,
+    /// Per pair: mode indices, MAC and damping.
+    pub system_pairs: Vec<SystemPair>,
+    /// Wall time of the update (s) and mean wall time of one evaluation (s).
+    pub seconds: f64,
+    /// Mean wall time of one model evaluation (s; evaluations run two or more at a time).
+    pub seconds_per_evaluation: f64,
+}
+
+/// Modes at rest of one evaluation.
+#[derive(Debug, Clone)]
+struct Eval {
+    freqs: Vec<f64>,
+    zeta: Vec<f64>,
+    /// Per mode: the real shape at the measurement's sensors.
+    shapes: Vec<Vec<f64>>,
+    /// Per mode: "lateral", ... (only when pairing by type).
+    kinds: Vec<String>,
+    mass_kg: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Pairing {
+    Mac,
+    Order,
+    Type,
+    Frequency,
+}
+
+struct SysProblem<'a> {
+    system: &'a Path,
+    cache_dir: &'a Path,
+    base: toml::Table,
+    meshes: Vec<MeshBase>,
+    paths: Vec<(String, FieldPath, bool)>,
+    params: &'a [Parameter],
+    nominal: SystemModel,
+    sopts: SystemOptions,
+    sensor_rows: Vec<Vec<(usize, f64)>>,
+    measured: &'a MeasuredModes,
+    pairing: Pairing,
+    mac_min: f64,
+    window: f64,
+    damping_weight: f64,
+    weights: Vec<f64>,
+    x0: Vec<f64>,
+    evaluations: AtomicUsize,
+    eval_seconds: std::sync::Mutex<f64>,
+}
+
+/// Value at `fp` in the system tree (or, for mesh paths, in the part definition).
+fn get_value(base: &toml::Table, meshes: &[MeshBase], fp: &FieldPath) -> Result<toml::Value, String> {
+    let table: &toml::Table = if fp.is_mesh {
+        let name = fp.entry.as_deref().unwrap_or("");
+        let m = meshes.iter().find(|m| m.part == name).ok_or_else(|| format!("no part '{name}'"))?;
+        let mut t = m.def.get("part").and_then(|v| v.as_table()).ok_or("the part definition has no [part] table")?;
+        for k in &fp.mesh {
+            let (key, idx) = match k.split_once('[') {
+                Some((a, r)) => (a, r.strip_suffix(']').and_then(|x| x.trim().parse::<usize>().ok())),
+                None => (k.as_str(), None),
+            };
+            let v = t.get(key).ok_or_else(|| format!("the part definition has no [{k}]"))?;
+            t = match (v, idx) {
+                (toml::Value::Table(x), None) => x,
+                (toml::Value::Array(a), Some(i)) => a.get(i).and_then(|x| x.as_table()).ok_or_else(|| format!("'{k}' is not a table"))?,
+                _ => return Err(format!("'{k}' is not a table")),
+            };
+        }
+        t
+    } else {
+        match &fp.entry {
+            None => base.get(&fp.section).and_then(|v| v.as_table()).ok_or_else(|| format!("the system file has no [{}] table", fp.section))?,
+            Some(name) => {
+                let arr = base.get(&fp.section).and_then(|v| v.as_array()).ok_or_else(|| format!("no {} '{name}' (the system file has no [[{}]])", fp.section, fp.section))?;
+                let names: Vec<&str> = arr.iter().filter_map(|v| v.get("name").and_then(|n| n.as_str())).collect();
+                arr.iter()
+                    .find(|v| v.get("name").and_then(|n| n.as_str()) == Some(name.as_str()))
+                    .and_then(|v| v.as_table())
+                    .ok_or_else(|| format!("no {} '{name}' (the file has {names:?})", fp.section))?
+            }
+        }
+    };
+    let v = table.get(&fp.field).ok_or_else(|| format!("'{}' is not set in the file (give `initial`, or set it in the file)", fp.field))?;
+    match fp.index {
+        None => Ok(v.clone()),
+        Some(i) => {
+            let a = v.as_array().ok_or_else(|| format!("'{}' is not an array", fp.field))?;
+            a.get(i).cloned().ok_or_else(|| format!("index {i} out of range: '{}' has {} entries", fp.field, a.len()))
+        }
+    }
+}
+
+fn as_num(v: &toml::Value) -> Option<f64> {
+    v.as_float().or(v.as_integer().map(|i| i as f64))
+}
+
+/// Field names whose values are physically non-negative (stiffness, damping, mass, ...).
+fn nonnegative(field: &str) -> bool {
+    let f = field.to_ascii_lowercase();
+    ["stiffness", "damping", "mass", "inertia", "rayleigh", "preload", "pretension", "force", "moment"].iter().any(|k| f.contains(k))
+        || f.starts_with("k_")
+        || f.starts_with("c_")
+}
+
+fn modal_mac(a: &[f64], b: &[f64]) -> f64 {
+    let ab: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+    let aa: f64 = a.iter().map(|x| x * x).sum();
+    let bb: f64 = b.iter().map(|x| x * x).sum();
+    if aa > 0.0 && bb > 0.0 { ab * ab / (aa * bb) } else { 0.0 }
+}
+
+impl SysProblem<'_> {
+    fn to_x(&self, z: &[f64]) -> Vec<f64> {
+        z.iter()
+            .zip(self.params)
+            .zip(&self.x0)
+            .map(|((&z, p), &x0)| match p.scale {
+                Scale::Log => x0 * z.exp(),
+                Scale::Linear => x0 + z * x0.abs().max(1e-300),
+            })
+            .collect()
+    }
+
+    fn to_z(&self, x: &[f64]) -> Vec<f64> {
+        x.iter()
+            .zip(self.params)
+            .zip(&self.x0)
+            .map(|((&x, p), &x0)| match p.scale {
+                Scale::Log => (x / x0).ln(),
+                Scale::Linear => (x - x0) / x0.abs().max(1e-300),
+            })
+            .collect()
+    }
+
+    /// The system text at parameter values `x`.
+    fn text(&self, x: &[f64]) -> anyhow::Result<String> {
+        let values: Vec<ParamValue> = x.iter().map(|&v| ParamValue::Num(v)).collect();
+        apply::variant_text(&self.base, &self.paths, &values, &self.meshes, Some(&crate::study::parts_dir(self.cache_dir)))
+    }
+
+    fn load(&self, x: &[f64]) -> anyhow::Result<SystemModel> {
+        let text = self.text(x)?;
+        SystemModel::from_str_reusing(&text, self.system, self.cache_dir, self.sopts.variant.as_deref(), &|_| {}, Some(&self.nominal))
+    }
+
+    fn evaluate_x(&self, x: &[f64]) -> anyhow::Result<Eval> {
+        let t0 = std::time::Instant::now();
+        self.evaluations.fetch_add(1, Ordering::Relaxed);
+        let model = self.load(x).with_context(|| format!("system model at parameters {x:?}"))?;
+        let e = evaluate_model(&model, &self.sopts, &self.sensor_rows, self.pairing == Pairing::Type)?;
+        if let Ok(mut s) = self.eval_seconds.lock() {
+            *s += t0.elapsed().as_secs_f64();
+        }
+        Ok(e)
+    }
+
+    /// Model mode index per measured mode, and the MAC per pair (MAC pairing only).
+    fn pair(&self, e: &Eval) -> anyhow::Result<(Vec<usize>, Vec<Option<f64>>)> {
+        let meas = &self.measured.modes;
+        let fmax = e.freqs.iter().cloned().fold(0.0, f64::max);
+        // Rigid-body modes of a free system never pair.
+        let elastic: Vec<usize> = (0..e.freqs.len()).filter(|&j| e.freqs[j] > 1e-3 * fmax.max(1.0) && e.freqs[j] > 0.01).collect();
+        let who = |i: usize| format!("measured mode {} ({:.3} Hz)", i + 1, meas[i].frequency_hz);
+        match self.pairing {
+            Pairing::Mac => {
+                let mut cand = Vec::new();
+                for (i, m) in meas.iter().enumerate() {
+                    let s: Vec<f64> = m.shape.iter().map(|z| z.re).collect();
+                    for &j in &elastic {
+                        let df = (e.freqs[j] / m.frequency_hz - 1.0).abs();
+                        let mac = modal_mac(&s, &e.shapes[j]);
+                        if df <= self.window && mac >= self.mac_min {
+                            // Shape and frequency both count: (1 - MAC) + |df| / window.
+                            cand.push(((1.0 - mac) + df / self.window, mac, i, j));
+                        }
+                    }
+                }
+                cand.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let mut out = vec![usize::MAX; meas.len()];
+                let mut macs = vec![None; meas.len()];
+                let mut used = vec![false; e.freqs.len()];
+                for (_, mac, i, j) in cand {
+                    if out[i] != usize::MAX || used[j] {
+                        continue;
+                    }
+                    out[i] = j;
+                    macs[i] = Some(mac);
+                    used[j] = true;
+                }
+                if let Some(i) = out.iter().position(|&j| j == usize::MAX) {
+                    anyhow::bail!(
+                        "{}: no model mode within {:.0} % in frequency has MAC >= {} at the sensors (the {} system modes reach {:.1} Hz; raise [options] modes, frequency_window or lower mac_min)",
+                        who(i),
+                        100.0 * self.window,
+                        self.mac_min,
+                        e.freqs.len(),
+                        fmax
+                    );
+                }
+                Ok((out, macs))
+            }
+            Pairing::Order => {
+                let mut out = Vec::new();
+                for (i, m) in meas.iter().enumerate() {
+                    let o = m.order.unwrap_or(0) as usize;
+                    let j = *elastic.get(o.wrapping_sub(1)).ok_or_else(|| anyhow::anyhow!("{}: order {o}, the model has {} elastic modes at rest (raise [options] modes)", who(i), elastic.len()))?;
+                    out.push(j);
+                }
+                Ok((out, vec![None; meas.len()]))
+            }
+            Pairing::Type | Pairing::Frequency => {
+                let mut counts = std::collections::BTreeMap::<String, usize>::new();
+                let model: Vec<super::pairing::ModelMode> = elastic
+                    .iter()
+                    .map(|&j| {
+                        let kind = e.kinds.get(j).cloned().unwrap_or_else(|| "-".into());
+                        let c = counts.entry(kind.clone()).or_default();
+                        *c += 1;
+                        super::pairing::ModelMode { frequency_hz: e.freqs[j], kind, wave_number: 0, order: *c, members: vec![j] }
+                    })
+                    .collect();
+                let idx = super::pairing::pair(&super::pairing::targets(self.measured), &model).map_err(|m| anyhow::anyhow!("{}: {m}", self.system.display()))?;
+                Ok((idx.iter().map(|&k| elastic[k]).collect(), vec![None; meas.len()]))
+            }
+        }
+    }
+
+    fn damped_rows(&self) -> Vec<usize> {
+        if self.damping_weight > 0.0 {
+            (0..self.measured.modes.len()).filter(|&i| self.measured.modes[i].damping_ratio.is_some_and(|z| z > 0.0)).collect()
+        } else {
+            Vec::new()
+        }
+    }
+
+    fn residuals(&self, e: &Eval) -> anyhow::Result<(Vec<f64>, Vec<usize>, Vec<Option<f64>>)> {
+        let (idx, macs) = self.pair(e)?;
+        let meas = &self.measured.modes;
+        let mut r: Vec<f64> = meas.iter().zip(&idx).zip(&self.weights).map(|((m, &j), w)| w * (e.freqs[j] - m.frequency_hz) / m.frequency_hz).collect();
+        for i in self.damped_rows() {
+            let zm = meas[i].damping_ratio.unwrap_or(0.0);
+            r.push(self.damping_weight * (e.zeta[idx[i]] - zm) / zm);
+        }
+        Ok((r, idx, macs))
+    }
+
+    fn eval_z(&self, z: &[f64]) -> anyhow::Result<(Vec<f64>, Eval)> {
+        let e = self.evaluate_x(&self.to_x(z))?;
+        let (r, _, _) = self.residuals(&e)?;
+        Ok((r, e))
+    }
+}
+
+/// Modes at rest of a loaded model: frequencies, damping ratios (of the damped mode at speed
+/// zero with the largest share of each undamped mode), shapes at the sensor rows, types.
+fn evaluate_model(model: &SystemModel, sopts: &SystemOptions, sensor_rows: &[Vec<(usize, f64)>], kinds: bool) -> anyhow::Result<Eval> {
+    let (sys, basis, _) = solve_loaded(model, sopts, &|_| {})?;
+    let cm = linear::modes_at_speed(&basis, 0.0)?;
+    let nm = basis.frequencies_hz.len();
+    let zeta: Vec<f64> = (0..nm)
+        .map(|j| {
+            cm.iter()
+                .filter(|c| c.shape.len() > j)
+                .max_by(|a, b| a.shape[j].norm_sqr().total_cmp(&b.shape[j].norm_sqr()))
+                .map_or(0.0, |c| c.damping_ratio)
+        })
+        .collect();
+    let per_sensor: Vec<Vec<f64>> = sensor_rows.iter().map(|row| linear::row_on_basis(&basis.phi, row)).collect();
+    let shapes: Vec<Vec<f64>> = (0..nm).map(|j| per_sensor.iter().map(|s| s[j]).collect()).collect();
+    let kinds = if kinds { linear::rest_modes(model, &sys, &basis)?.into_iter().map(|m| m.kind).collect() } else { Vec::new() };
+    // Total mass: a unit rigid translation's kinetic energy.
+    let rx = &linear::rigid_motions(model)[0];
+    let mut mass_kg = 0.0;
+    let mq = faer::col::Col::from_fn(sys.n, |i| rx[i]);
+    let y = sys.m.as_ref() * &mq;
+    for i in 0..sys.n {
+        mass_kg += rx[i] * y[i];
+    }
+    Ok(Eval { freqs: basis.frequencies_hz.clone(), zeta, shapes, kinds, mass_kg })
+}
+
+/// Update the parameters of the system file `system` against `measured` (with shapes at the
+/// system sensors `sensors`, when given).
+pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String], weights: Option<Vec<f64>>, params: &[Parameter], popts: &ParamsOptions, params_file: &Path, cache_dir: &Path) -> anyhow::Result<SystemUpdateResult> {
+    let t_start = std::time::Instant::now();
+    let verbose = std::env::var_os("ROTORCMS_VERBOSE").is_some();
+    let log = |s: String| {
+        if verbose {
+            eprintln!("update: {s}");
+        }
+    };
+    if measured.modes.is_empty() {
+        anyhow::bail!("no measured modes to update against");
+    }
+    if params.is_empty() {
+        anyhow::bail!("no parameters to update");
+    }
+    let n_meas = measured.modes.len();
+    let weights = match weights {
+        Some(w) if w.len() != n_meas => anyhow::bail!("{} weights given for {n_meas} measured modes", w.len()),
+        Some(w) => w,
+        None => vec![1.0; n_meas],
+    };
+    let pfile = |k: usize, p: &Parameter, m: String| -> anyhow::Error { InputError::in_file(params_file, format!("parameter {} '{}': {m}", k + 1, p.name)).into() };
+    // Paths.
+    let mut paths = Vec::new();
+    for (k, p) in params.iter().enumerate() {
+        let ParamKind::System { path, factor } = &p.kind else {
+            return Err(pfile(k, p, format!("{}: a system file takes kind = \"system\" with a study path (e.g. path = \"connector.hand_arm.stiffness[0]\", or \"part.NAME.mesh.KEY\" for a part's geometry)", system.display())));
+        };
+        let fp = apply::parse_path(path).map_err(|m| pfile(k, p, format!("path '{path}': {m}")))?;
+        paths.push((path.clone(), fp, *factor));
+    }
+    let text = std::fs::read_to_string(system).map_err(|e| InputError::in_file(system, format!("cannot read: {e}")))?;
+    let base: toml::Table = toml::from_str(&text).map_err(|e| InputError::in_file(system, e.message().trim().to_string()))?;
+    let system_dir = system.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut meshes: Vec<MeshBase> = Vec::new();
+    for (k, (path, fp, _)) in paths.iter().enumerate() {
+        let name = fp.entry.clone().unwrap_or_default();
+        if fp.is_mesh && !meshes.iter().any(|m| m.part == name) {
+            meshes.push(apply::read_mesh_base(&base, &system_dir, &name).map_err(|m| pfile(k, &params[k], format!("path '{path}': {m}")))?);
+        }
+    }
+    // Start values and bounds.
+    let (mut x0, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, (p, (path, fp, factor))) in params.iter().zip(&paths).enumerate() {
+        let x = match (p.initial, factor) {
+            (Some(v), _) => v,
+            (None, true) => 1.0,
+            (None, false) => {
+                let v = get_value(&base, &meshes, fp).map_err(|m| pfile(k, p, format!("path '{path}': {m}")))?;
+                as_num(&v).ok_or_else(|| pfile(k, p, format!("path '{path}' is not a number (an array field needs an index FIELD[i], or factor = true)")))?
+            }
+        };
+        let l = p.lower.unwrap_or(if p.scale == Scale::Log { x * 1e-6 } else { f64::NEG_INFINITY });
+        let u = p.upper.unwrap_or(if p.scale == Scale::Log { x * 1e6 } else { f64::INFINITY });
+        if x == 0.0 {
+            return Err(pfile(k, p, "start value 0 cannot be scaled: give a nonzero `initial`".into()));
+        }
+        if p.scale == Scale::Log && x <= 0.0 {
+            return Err(pfile(k, p, format!("start value {x} must be > 0 on log scale")));
+        }
+        if !(x >= l && x <= u) {
+            return Err(pfile(k, p, format!("start value {x} outside [{l}, {u}]")));
+        }
+        if (*factor || nonnegative(&fp.field)) && l < 0.0 {
+            return Err(pfile(k, p, format!("lower bound {l} is negative: '{path}' is physically >= 0")));
+        }
+        if fp.field == "modal_damping" && u >= 1.0 {
+            return Err(pfile(k, p, format!("upper bound {u}: a modal damping ratio must be < 1")));
+        }
+        x0.push(x);
+        lo.push(l);
+        hi.push(u);
+    }
+    let mut sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), variant: popts.variant.clone(), without: popts.without.clone(), stress_stiffening: None, modes: popts.modes };
+    // The nominal model (parts from the cache) and the sensors of the measured shapes.
+    let nominal_text = {
+        let values: Vec<ParamValue> = x0.iter().map(|&v| ParamValue::Num(v)).collect();
+        apply::variant_text(&base, &paths, &values, &meshes, Some(&crate::study::parts_dir(cache_dir))).map_err(|e| InputError::in_file(params_file, format!("{e:#}")))?
+    };
+    log("loading the nominal system".into());
+    let nominal = SystemModel::from_str(&nominal_text, system, cache_dir, sopts.variant.as_deref(), &|_| {})?;
+    for w in &sopts.without {
+        if !nominal.connectors.iter().any(|c| &c.name == w) {
+            return Err(InputError::in_file(params_file, format!("options: without '{w}' is not a connector of {}", system.display())).into());
+        }
+    }
+    if sopts.modes.is_none() {
+        sopts.modes = Some(nominal.spec.analysis.modes);
+    }
+    let mut sensor_rows = Vec::new();
+    for s in sensors {
+        let row = nominal.sensors.iter().find(|x| &x.name == s).map(|x| x.row.clone()).ok_or_else(|| {
+            let have: Vec<&str> = nominal.sensors.iter().map(|x| x.name.as_str()).collect();
+            InputError::Entity(format!("measured shapes: sensor '{s}' is not a sensor of {} (it has {have:?})", system.display()))
+        })?;
+        sensor_rows.push(row);
+    }
+    let with_shapes = measured.modes.iter().filter(|m| !m.shape.is_empty()).count();
+    if with_shapes != 0 && with_shapes != n_meas {
+        anyhow::bail!("measured shapes: {with_shapes} of {n_meas} modes have a shape; give one for every mode or none");
+    }
+    if with_shapes > 0 && sensors.is_empty() {
+        anyhow::bail!("measured shapes are given without `sensors = [..]` naming the system sensors");
+    }
+    let pairing = if with_shapes > 0 {
+        Pairing::Mac
+    } else if measured.modes.iter().any(|m| m.mode_type.is_some()) {
+        Pairing::Type
+    } else if measured.modes.iter().all(|m| m.order.is_some()) {
+        Pairing::Order
+    } else {
+        Pairing::Frequency
+    };
+    let damping_weight = popts.damping_weight.unwrap_or(0.0);
+    let prob = SysProblem {
+        system,
+        cache_dir,
+        base,
+        meshes,
+        paths,
+        params,
+        nominal,
+        sopts,
+        sensor_rows,
+        measured,
+        pairing,
+        mac_min: popts.mac_min.unwrap_or(0.6),
+        window: popts.frequency_window.unwrap_or(0.3),
+        damping_weight,
+        weights,
+        x0: x0.clone(),
+        evaluations: AtomicUsize::new(0),
+        eval_seconds: std::sync::Mutex::new(0.0),
+    };
+    // Bounds: the model must load at each bound (connector laws check their own ranges);
+    // mesh parameters are checked on the edited part definition only (no reduction).
+    for (k, p) in params.iter().enumerate() {
+        for (what, b) in [("lower", lo[k]), ("upper", hi[k])] {
+            if !b.is_finite() {
+                continue;
+            }
+            let mut x = x0.clone();
+            x[k] = b;
+            let fp = &prob.paths[k].1;
+            let res = if fp.is_mesh {
+                let m = prob.meshes.iter().find(|m| Some(&m.part) == fp.entry.as_ref()).ok_or_else(|| anyhow::anyhow!("no such part"))?;
+                let mut d = m.def.clone();
+                apply::apply_mesh(&mut d, fp, &ParamValue::Num(b), prob.paths[k].2).map_err(|e| anyhow::anyhow!(e))?;
+                crate::mesh::generators::parse_part_toml(&toml::to_string(&d)?, &m.recipe_path).map(|_| ()).map_err(anyhow::Error::from)
+            } else {
+                prob.load(&x).map(|_| ())
+            };
+            res.map_err(|e| pfile(k, p, format!("{what} bound {b}: the model is invalid there: {e:#}")))?;
+        }
+    }
+    let z_start = vec![0.0; params.len()];
+    let (zl, zu) = (prob.to_z(&lo), prob.to_z(&hi));
+    log(format!("pairing by {:?}; evaluating the start", pairing));
+    let (r0, e0) = prob.eval_z(&z_start)?;
+    let opts_fd = popts.fd_step.unwrap_or(1e-3);
+    let jac = |z: &[f64], r: &[f64]| -> anyhow::Result<Vec<Vec<f64>>> {
+        let cols: Vec<anyhow::Result<Vec<f64>>> = (0..z.len())
+            .into_par_iter()
+            .map(|j| {
+                let mut h = opts_fd;
+                if z[j] + h > zu[j] {
+                    h = -h;
+                }
+                let mut zp = z.to_vec();
+                zp[j] += h;
+                let (rp, _) = prob.eval_z(&zp)?;
+                anyhow::ensure!(rp.len() == r.len(), "residual count changed");
+                Ok(rp.iter().zip(r).map(|(a, b)| (a - b) / h).collect())
+            })
+            .collect();
+        let cols: Vec<Vec<f64>> = cols.into_iter().collect::<anyhow::Result<_>>()?;
+        Ok((0..r.len()).map(|i| cols.iter().map(|c| c[i]).collect()).collect())
+    };
+    let mut history = Vec::new();
+    let outcome = lm::minimize(
+        &z_start,
+        &r0,
+        &zl,
+        &zu,
+        &lm::LmOptions { max_iterations: popts.max_iterations.unwrap_or(20), cost_tolerance: 1e-8, step_tolerance: 1e-6 },
+        |z| prob.eval_z(z).map(|(r, _)| r),
+        jac,
+        |it, z, cost, r, lambda| {
+            let x = prob.to_x(z);
+            let rec = IterationRecord { iteration: it, cost, rms_error_pct: 100.0 * rms(&r[..n_meas.min(r.len())]), parameters: x.clone(), lambda, evaluations: prob.evaluations.load(Ordering::Relaxed) };
+            log(format!("iteration {it}: rms {:.4} % (weighted), parameters {x:?}, lambda {lambda:.2e}", rec.rms_error_pct));
+            history.push(rec);
+        },
+    )?;
+    let x_final = prob.to_x(&outcome.z);
+    let e_final = if outcome.z == z_start { e0.clone() } else { prob.evaluate_x(&x_final)? };
+    let (r_final, idx_after, mac_after) = prob.residuals(&e_final)?;
+    let (_, idx_before, mac_before) = prob.residuals(&e0)?;
+    let j_final = match outcome.jacobian_at_final {
+        Some(j) => j,
+        None => jac(&outcome.z, &r_final)?,
+    };
+    let ident = lm::identifiability(&j_final, &r_final, popts.correlation_limit.unwrap_or(0.95));
+    let meas = &measured.modes;
+    let err = |e: &Eval, idx: &[usize]| -> Vec<f64> { meas.iter().zip(idx).map(|(m, &j)| 100.0 * (e.freqs[j] - m.frequency_hz) / m.frequency_hz).collect() };
+    let (eb, ea) = (err(&e0, &idx_before), err(&e_final, &idx_after));
+    let mut parameters = Vec::new();
+    for (k, p) in params.iter().enumerate() {
+        let x = x_final[k];
+        let dxdz = match p.scale {
+            Scale::Log => x,
+            Scale::Linear => x0[k].abs(),
+        };
+        let tol = 1e-9 * x.abs().max(1e-300);
+        parameters.push(ParameterResult {
+            name: p.name.clone(),
+            initial: x0[k],
+            r#final: x,
+            std: ident.std_z[k].map(|s| s * dxdz),
+            unit: p.unit().to_string(),
+            at_bound: (x - lo[k]).abs() <= tol || (x - hi[k]).abs() <= tol,
+        });
+    }
+    let pairs = meas
+        .iter()
+        .enumerate()
+        .map(|(i, m)| PairResult {
+            measured_hz: m.frequency_hz,
+            model_hz_before: e0.freqs[idx_before[i]],
+            model_hz_after: e_final.freqs[idx_after[i]],
+            error_pct_before: eb[i],
+            error_pct_after: ea[i],
+            kind: m.mode_type.clone().or_else(|| e_final.kinds.get(idx_after[i]).cloned()).unwrap_or_else(|| "-".into()),
+            order: idx_after[i] + 1,
+            wave_number: 0,
+        })
+        .collect();
+    let system_pairs = meas
+        .iter()
+        .enumerate()
+        .map(|(i, m)| SystemPair {
+            measured_hz: m.frequency_hz,
+            mode_before: idx_before[i] + 1,
+            mode_after: idx_after[i] + 1,
+            mac_before: mac_before[i],
+            mac_after: mac_after[i],
+            damping_measured: m.damping_ratio,
+            damping_before: e0.zeta[idx_before[i]],
+            damping_after: e_final.zeta[idx_after[i]],
+        })
+        .collect();
+    let mut rows: Vec<String> = meas.iter().map(|m| format!("f {:.3} Hz", m.frequency_hz)).collect();
+    rows.extend(prob.damped_rows().into_iter().map(|i| format!("zeta at {:.3} Hz", meas[i].frequency_hz)));
+    let correlated = ident.correlated.iter().map(|&(a, b, c)| CorrelatedPair { a: params[a].name.clone(), b: params[b].name.clone(), correlation: c }).collect();
+    let evaluations = prob.evaluations.load(Ordering::Relaxed);
+    let eval_s = prob.eval_seconds.lock().map(|s| *s).unwrap_or(f64::NAN);
+    let base = UpdateResult {
+        parameters,
+        rms_error_pct_before: rms(&eb),
+        rms_error_pct_after: rms(&ea),
+        max_error_pct_before: max_abs(&eb),
+        max_error_pct_after: max_abs(&ea),
+        mass_kg_before: e0.mass_kg,
+        mass_kg_after: e_final.mass_kg,
+        mass_kg_measured: None,
+        pairs,
+        iterations: outcome.iterations,
+        evaluations,
+        stop_reason: outcome.stop_reason,
+        history,
+        sensitivity: j_final,
+        sensitivity_rows: rows,
+        condition: ident.condition,
+        singular_values: ident.singular_values,
+        correlation: ident.correlation,
+        correlated,
+    };
+    Ok(SystemUpdateResult {
+        base,
+        model_kind: "system".into(),
+        system: prob.nominal.name.clone(),
+        variant: prob.nominal.variant.clone(),
+        pairing: format!("{pairing:?}").to_lowercase(),
+        sensors: sensors.to_vec(),
+        damping_weight,
+        system_pairs,
+        seconds: t_start.elapsed().as_secs_f64(),
+        seconds_per_evaluation: if evaluations > 0 { eval_s / evaluations as f64 } else { 0.0 },
+    })
+}
+
+/// Text report of a system update: the part report plus MAC and damping per pair.
+pub fn format_system_update(r: &SystemUpdateResult) -> String {
+    let mut s = format!("system '{}' (variant {}), pairing by {}\n", r.system, r.variant, r.pairing);
+    s += &super::format_update(&r.base);
+    let _ = writeln!(s, "  measured [Hz]  mode  MAC before -> after   damping measured  model before -> after");
+    let f = |x: Option<f64>, p: usize| x.map_or("-".to_string(), |v| format!("{v:.p$}"));
+    for p in &r.system_pairs {
+        let _ = writeln!(
+            s,
+            "  {:>12.3}  {:>4}  {:>10} -> {:<6}   {:>16}  {:>12.4} -> {:.4}",
+            p.measured_hz,
+            p.mode_after,
+            f(p.mac_before, 4),
+            f(p.mac_after, 4),
+            f(p.damping_measured, 4),
+            p.damping_before,
+            p.damping_after
+        );
+    }
+    let _ = writeln!(s, "singular values of the scaled sensitivity: {}", r.base.singular_values.iter().map(|v| format!("{v:.3e}")).collect::<Vec<_>>().join(" "));
+    let _ = writeln!(s, "{:.1} s, {:.2} s per model evaluation", r.seconds, r.seconds_per_evaluation);
+    s
+}
+
+/// `rotorcms update SYSTEM.toml --measured FILE --params PARAMS.toml [--json OUT]`.
+pub fn update_system_command(model_path: &Path, measured_path: &Path, params_path: &Path, json: Option<&Path>, cache_dir: &Path) -> anyhow::Result<SystemUpdateResult> {
+    let meas = super::read_measurement(measured_path)?;
+    if meas.modes.modes.is_empty() {
+        return Err(InputError::in_file(measured_path, "no measured modes").into());
+    }
+    let sensors = super::measured::read_sensor_names(measured_path)?;
+    let (params, popts) = super::params::read_params_with_options(params_path)?;
+    let r = update_system(model_path, &meas.modes, &sensors, meas.weights.clone(), &params, &popts, params_path, cache_dir)?;
+    if let Some(j) = json {
+        let text = serde_json::to_string_pretty(&r)?;
+        crate::atomic_write::write_atomic(j, text.as_bytes()).with_context(|| format!("writing {}", j.display()))?;
+    }
+    Ok(r)
+}
+
+/// The measured-modes TOML of a system evaluation (frequencies, damping ratios, shapes at
+/// `sensors`) for synthetic checks and benchmarks: the modes `which` (0-based) of the model
+/// at the system file `system`.
+pub fn synthetic_measurement(system_text: &str, system: &Path, cache_dir: &Path, sensors: &[String], which: &[usize], variant: Option<&str>) -> anyhow::Result<String> {
+    let model = SystemModel::from_str(system_text, system, cache_dir, variant, &|_| {})?;
+    let rows: Vec<Vec<(usize, f64)>> = sensors
+        .iter()
+        .map(|s| model.sensors.iter().find(|x| &x.name == s).map(|x| x.row.clone()).ok_or_else(|| anyhow::anyhow!("no sensor '{s}'")))
+        .collect::<anyhow::Result<_>>()?;
+    let sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), variant: variant.map(str::to_string), modes: Some(model.spec.analysis.modes), ..Default::default() };
+    let e = evaluate_model(&model, &sopts, &rows, false)?;
+    let mut s = String::from("units = \"SI\"\n");
+    s += &format!("sensors = [{}]\n", sensors.iter().map(|x| format!("\"{x}\"")).collect::<Vec<_>>().join(", "));
+    for &j in which {
+        anyhow::ensure!(j < e.freqs.len(), "mode {} not computed ({} modes)", j + 1, e.freqs.len());
+        s += &format!("\n[[mode]]\nfrequency_hz = {:e}\ndamping_ratio = {:e}\n", e.freqs[j], e.zeta[j]);
+        s += &format!("shape = [{}]\n", e.shapes[j].iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(", "));
+    }
+    Ok(s)
+}

@@ -11,6 +11,9 @@ pub struct LmOptions {
     pub cost_tolerance: f64,
     /// Stop when the proposed step (after projection) is smaller than this in every component.
     pub step_tolerance: f64,
+    /// Stop when the cost 0.5 |r|^2 is at most this (checked after the Jacobian at the
+    /// current point is taken, so it is the final Jacobian); 0: only an exactly zero residual.
+    pub residual_tolerance: f64,
 }
 
 /// Result of [`minimize`].
@@ -65,8 +68,13 @@ where
             stop = "residual is zero".into();
             break;
         }
-        it += 1;
         let jr = jac(&z, &r)?;
+        if c <= opts.residual_tolerance {
+            stop = format!("cost {c:.2e} below the residual tolerance");
+            last_jac = Some(jr);
+            break;
+        }
+        it += 1;
         let m = jr.len();
         let jm = DMatrix::from_fn(m, n, |i, j| jr[i][j]);
         let a = jm.transpose() * &jm;
@@ -212,7 +220,7 @@ mod tests {
         };
         let z0 = [1.0, 0.5];
         let r0 = f(&z0).unwrap();
-        let o = LmOptions { max_iterations: 100, cost_tolerance: 1e-15, step_tolerance: 1e-12 };
+        let o = LmOptions { max_iterations: 100, cost_tolerance: 1e-15, step_tolerance: 1e-12, residual_tolerance: 0.0 };
         let out = minimize(&z0, &r0, &[0.0, 0.0], &[10.0, 10.0], &o, f, jac, |_, _, _, _, _| {}).unwrap();
         assert!((out.z[0] - 3.0).abs() < 1e-6 && (out.z[1] - 1.3).abs() < 1e-6, "{:?} {}", out.z, out.stop_reason);
         // With an upper bound below the solution the rate stays on the bound.

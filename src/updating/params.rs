@@ -100,6 +100,9 @@ pub struct ParamsOptions {
     /// Weight of the damping residuals (zeta_model - zeta_meas)/zeta_meas; 0 or absent: the
     /// measured damping ratios are not used.
     pub damping_weight: Option<f64>,
+    /// Stop when the RMS of the residuals is at most this (default 1e-6, i.e. 1e-4 % in
+    /// frequency: far below any measurement's precision).
+    pub residual_tolerance: Option<f64>,
     /// Smallest MAC (at the sensors) accepted for a pair (default 0.6).
     pub mac_min: Option<f64>,
     /// Relative frequency window of MAC pairing (default 0.3: model modes within +-30 %).
@@ -173,6 +176,7 @@ pub fn parse_params_with_options(text: &str, path: &Path) -> Result<(Vec<Paramet
         ("fd_step", o.fd_step, o.fd_step.is_none_or(|x| x.is_finite() && x > 0.0 && x < 0.5)),
         ("correlation_limit", o.correlation_limit, o.correlation_limit.is_none_or(|x| x > 0.0 && x < 1.0)),
         ("damping_weight", o.damping_weight, o.damping_weight.is_none_or(|x| x.is_finite() && x >= 0.0)),
+        ("residual_tolerance", o.residual_tolerance, o.residual_tolerance.is_none_or(|x| x.is_finite() && x >= 0.0)),
         ("mac_min", o.mac_min, o.mac_min.is_none_or(|x| (0.0..=1.0).contains(&x))),
         ("frequency_window", o.frequency_window, o.frequency_window.is_none_or(|x| x.is_finite() && x > 0.0)),
     ] {

@@ -220,9 +220,14 @@ impl SysProblem<'_> {
         let t0 = std::time::Instant::now();
         self.evaluations.fetch_add(1, Ordering::Relaxed);
         let model = self.load(x).with_context(|| format!("system model at parameters {x:?}"))?;
+        let t_load = t0.elapsed().as_secs_f64();
         let e = evaluate_model(&model, &self.sopts, &self.sensor_rows, self.pairing == Pairing::Type)?;
+        let t = t0.elapsed().as_secs_f64();
         if let Ok(mut s) = self.eval_seconds.lock() {
-            *s += t0.elapsed().as_secs_f64();
+            *s += t;
+        }
+        if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
+            eprintln!("update: evaluation {:.2} s (model {t_load:.2} s, assembly and modes {:.2} s)", t, t - t_load);
         }
         Ok(e)
     }
@@ -537,7 +542,7 @@ pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String]
         &r0,
         &zl,
         &zu,
-        &lm::LmOptions { max_iterations: popts.max_iterations.unwrap_or(20), cost_tolerance: 1e-8, step_tolerance: 1e-6 },
+        &lm::LmOptions { max_iterations: popts.max_iterations.unwrap_or(20), cost_tolerance: 1e-8, step_tolerance: 1e-6, residual_tolerance: 0.5 * r0.len() as f64 * popts.residual_tolerance.unwrap_or(1e-6).powi(2) },
         |z| prob.eval_z(z).map(|(r, _)| r),
         jac,
         |it, z, cost, r, lambda| {

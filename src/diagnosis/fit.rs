@@ -235,7 +235,7 @@ fn fit_from(p: &Problem, effects: &[EffectKind], layout: &Layout, x0: &[f64], ac
         &r0,
         &zl,
         &zu,
-        &lm::LmOptions { max_iterations: opts.max_iterations, cost_tolerance: 1e-4, step_tolerance: 1e-4, residual_tolerance: 0.0 },
+        &lm::LmOptions { max_iterations: opts.max_iterations, cost_tolerance: 1e-4, step_tolerance: 1e-4, residual_tolerance: 0.0, broyden: false },
         f,
         jac,
         |_, _, _, _, _| {},

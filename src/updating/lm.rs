@@ -14,6 +14,11 @@ pub struct LmOptions {
     /// Stop when the cost 0.5 |r|^2 is at most this (checked after the Jacobian at the
     /// current point is taken, so it is the final Jacobian); 0: only an exactly zero residual.
     pub residual_tolerance: f64,
+    /// Between finite-difference Jacobians, update the Jacobian by Broyden's rank-one formula
+    /// after each accepted step (one model evaluation per iteration instead of n + 1); a step
+    /// that fails with an updated Jacobian retakes the finite-difference one, and the
+    /// Jacobian reported at the end is always a finite-difference one.
+    pub broyden: bool,
 }
 
 /// Result of [`minimize`].
@@ -63,15 +68,20 @@ where
     let mut last_jac = None;
     let mut stop = format!("maximum of {} iterations reached", opts.max_iterations);
     let mut it = 0;
+    // A Broyden-updated Jacobian at the current point, when there is one.
+    let mut updated: Option<Vec<Vec<f64>>> = None;
     'outer: while it < opts.max_iterations {
         if c <= 1e-30 {
             stop = "residual is zero".into();
             break;
         }
-        let jr = jac(&z, &r)?;
+        let (jr, fd) = match updated.take() {
+            Some(j) => (j, false),
+            None => (jac(&z, &r)?, true),
+        };
         if c <= opts.residual_tolerance {
             stop = format!("cost {c:.2e} below the residual tolerance");
-            last_jac = Some(jr);
+            last_jac = Some(if fd { jr } else { jac(&z, &r)? });
             break;
         }
         it += 1;
@@ -80,7 +90,7 @@ where
         let a = jm.transpose() * &jm;
         let g = jm.transpose() * DVector::from_column_slice(&r);
         let dmax = (0..n).map(|k| a[(k, k)]).fold(0.0, f64::max);
-        last_jac = Some(jr);
+        last_jac = if fd { Some(jr.clone()) } else { None };
         loop {
             // Marquardt scaling by diag(J^T J), floored so an insensitive parameter stays put.
             let mut lhs = a.clone();
@@ -108,6 +118,22 @@ where
                 Ok(rn) if cost(&rn) < c => {
                     let cn = cost(&rn);
                     let rel = (c - cn) / c;
+                    if opts.broyden && rn.len() == m {
+                        // J += (dr - J dz) dz^T / |dz|^2.
+                        let dzv: Vec<f64> = (0..n).map(|k| zn[k] - z[k]).collect();
+                        let dz2: f64 = dzv.iter().map(|x| x * x).sum();
+                        if dz2 > 0.0 {
+                            let mut jn = jr.clone();
+                            for i in 0..m {
+                                let jdz: f64 = (0..n).map(|k| jr[i][k] * dzv[k]).sum();
+                                let u = (rn[i] - r[i] - jdz) / dz2;
+                                for k in 0..n {
+                                    jn[i][k] += u * dzv[k];
+                                }
+                            }
+                            updated = Some(jn);
+                        }
+                    }
                     z = zn;
                     r = rn;
                     c = cn;
@@ -123,6 +149,11 @@ where
                 other => {
                     if let Err(e) = other {
                         stop = format!("trial evaluation failed: {e:#}");
+                    }
+                    if !fd {
+                        // The updated Jacobian misled the step: take a finite-difference one.
+                        it -= 1;
+                        continue 'outer;
                     }
                     lambda *= 4.0;
                     if lambda > 1e10 {
@@ -220,9 +251,18 @@ mod tests {
         };
         let z0 = [1.0, 0.5];
         let r0 = f(&z0).unwrap();
-        let o = LmOptions { max_iterations: 100, cost_tolerance: 1e-15, step_tolerance: 1e-12, residual_tolerance: 0.0 };
+        let o = LmOptions { max_iterations: 100, cost_tolerance: 1e-15, step_tolerance: 1e-12, residual_tolerance: 0.0, broyden: false };
         let out = minimize(&z0, &r0, &[0.0, 0.0], &[10.0, 10.0], &o, f, jac, |_, _, _, _, _| {}).unwrap();
         assert!((out.z[0] - 3.0).abs() < 1e-6 && (out.z[1] - 1.3).abs() < 1e-6, "{:?} {}", out.z, out.stop_reason);
+        // Broyden updates between finite-difference Jacobians reach the same solution, and
+        // the Jacobian at the end is the exact one there.
+        let ob = LmOptions { broyden: true, residual_tolerance: 1e-24, ..o.clone() };
+        let out = minimize(&z0, &r0, &[0.0, 0.0], &[10.0, 10.0], &ob, f, jac, |_, _, _, _, _| {}).unwrap();
+        assert!((out.z[0] - 3.0).abs() < 1e-6 && (out.z[1] - 1.3).abs() < 1e-6, "{:?} {}", out.z, out.stop_reason);
+        if let Some(j) = &out.jacobian_at_final {
+            let exact = jac(&out.z, &out.r).unwrap();
+            assert!((j[5][1] - exact[5][1]).abs() < 1e-9, "{j:?}");
+        }
         // With an upper bound below the solution the rate stays on the bound.
         let out = minimize(&z0, &r0, &[0.0, 0.0], &[10.0, 1.0], &o, f, jac, |_, _, _, _, _| {}).unwrap();
         assert!(out.z[1] <= 1.0 && out.z[1] > 0.999, "{:?}", out.z);

@@ -366,7 +366,7 @@ pub fn update_part(def: &PartDefinition, measured: &MeasuredModes, params: &[Par
         &r0,
         &zl,
         &zu,
-        &lm::LmOptions { max_iterations: opts.max_iterations, cost_tolerance: opts.cost_tolerance, step_tolerance: opts.step_tolerance, residual_tolerance: 0.0 },
+        &lm::LmOptions { max_iterations: opts.max_iterations, cost_tolerance: opts.cost_tolerance, step_tolerance: opts.step_tolerance, residual_tolerance: 0.0, broyden: false },
         |z| prob.eval_z(z).map(|(r, _)| r),
         jac,
         |it, z, cost, r, lambda| {

@@ -103,6 +103,9 @@ pub struct ParamsOptions {
     /// Stop when the RMS of the residuals is at most this (default 1e-6, i.e. 1e-4 % in
     /// frequency: far below any measurement's precision).
     pub residual_tolerance: Option<f64>,
+    /// Broyden updates of the Jacobian between finite-difference ones (default true; see
+    /// `lm::LmOptions::broyden`).
+    pub broyden: Option<bool>,
     /// Smallest MAC (at the sensors) accepted for a pair (default 0.6).
     pub mac_min: Option<f64>,
     /// Relative frequency window of MAC pairing (default 0.3: model modes within +-30 %).

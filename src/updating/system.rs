@@ -542,7 +542,7 @@ pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String]
         &r0,
         &zl,
         &zu,
-        &lm::LmOptions { max_iterations: popts.max_iterations.unwrap_or(20), cost_tolerance: 1e-8, step_tolerance: 1e-6, residual_tolerance: 0.5 * r0.len() as f64 * popts.residual_tolerance.unwrap_or(1e-6).powi(2) },
+        &lm::LmOptions { max_iterations: popts.max_iterations.unwrap_or(20), cost_tolerance: 1e-8, step_tolerance: 1e-6, residual_tolerance: 0.5 * r0.len() as f64 * popts.residual_tolerance.unwrap_or(1e-6).powi(2), broyden: popts.broyden.unwrap_or(true) },
         |z| prob.eval_z(z).map(|(r, _)| r),
         jac,
         |it, z, cost, r, lambda| {

@@ -494,11 +494,11 @@ pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String]
     };
     // Bounds: the model must load at each bound (connector laws check their own ranges);
     // mesh parameters are checked on the edited part definition only (no reduction).
-    for (k, p) in params.iter().enumerate() {
-        for (what, b) in [("lower", lo[k]), ("upper", hi[k])] {
-            if !b.is_finite() {
-                continue;
-            }
+    let checks: Vec<(usize, &str, f64)> = (0..params.len()).flat_map(|k| [(k, "lower", lo[k]), (k, "upper", hi[k])]).filter(|c| c.2.is_finite()).collect();
+    let checked: Vec<anyhow::Result<()>> = checks
+        .par_iter()
+        .map(|&(k, what, b)| -> anyhow::Result<()> {
+            let p = &params[k];
             let mut x = x0.clone();
             x[k] = b;
             let fp = &prob.paths[k].1;
@@ -510,8 +510,11 @@ pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String]
             } else {
                 prob.load(&x).map(|_| ())
             };
-            res.map_err(|e| pfile(k, p, format!("{what} bound {b}: the model is invalid there: {e:#}")))?;
-        }
+            res.map_err(|e| pfile(k, p, format!("{what} bound {b}: the model is invalid there: {e:#}")))
+        })
+        .collect();
+    for c in checked {
+        c?;
     }
     let z_start = vec![0.0; params.len()];
     let (zl, zu) = (prob.to_z(&lo), prob.to_z(&hi));

@@ -247,7 +247,7 @@ fn pinned_split_matches_the_direct_interior_factor() {
     let interior = rotorcms::dof_partition::DofSubset::from_mask(&keep);
     let k_ii = rotorcms::dof_partition::sub_block(&cp.k, &interior, &interior);
     let m_ii = rotorcms::dof_partition::sub_block(&cp.m, &interior, &interior);
-    let split = InteriorSolver::new(&cp, &interior, &k_ii).unwrap();
+    let split = InteriorSolver::split(&cp, &interior, &k_ii).unwrap().expect("the split applies to two RBE3 seats");
     let direct = InteriorSolver::direct(&k_ii).unwrap();
     let InteriorSolver::Split(pinned) = &split else { panic!("the two RBE3 seats should give the pinned split: {}", split.describe()) };
     assert_eq!(pinned.rank_half(), 12);
@@ -269,7 +269,8 @@ fn pinned_split_matches_the_direct_interior_factor() {
         let want = rotorcms::eigen::lanczos::sturm_count(k_ii.as_ref(), m_ii.as_ref(), sigma).unwrap();
         assert_eq!(pinned.sturm_count(sigma).unwrap(), want, "Sturm count at {sigma:e}");
     }
-    // The reduction through the split equals the eigenvalues of the direct problem.
+    // The reduction of this small part (direct factor below SPLIT_MIN_DOFS) equals the
+    // eigenvalues of the direct problem, and so do the split's Sturm counts above.
     let se = reduce(
         "block",
         &mesh,

@@ -137,6 +137,9 @@ pub struct Superelement {
     pub rotating: Option<super::rotating::RotatingInvariants>,
 }
 
+/// Interiors smaller than this are factored directly (see [`InteriorSolver::new`]).
+pub const SPLIT_MIN_DOFS: usize = 30_000;
+
 /// How the interior problem K_ii is solved: one sparse Cholesky factor, or the pinned split
 /// that keeps an RBE3 seat's coupling clique out of the factor (see
 /// [`super::pinned_interior`]).
@@ -151,6 +154,22 @@ impl InteriorSolver {
     /// The split when the couplings have dependent DOFs and it applies, the direct factor
     /// otherwise.
     pub fn new(cp: &CoupledProblem, interior: &DofSubset, k_ii: &SparseColMat<usize, f64>) -> anyhow::Result<Self> {
+        // The clique's fill only costs on large parts; below this size the direct factor is
+        // cheap, and it keeps the small parts' bases bit-for-bit as they were (the Friswell
+        // rigid-disk Campbell benchmark lost a backward-whirl mode with a split-reduced shaft
+        // whose reduced K and M give the same free-free frequencies: under investigation).
+        // ROTORCMS_DIRECT_INTERIOR=1 forces the direct factor (for comparisons).
+        if interior.len() < SPLIT_MIN_DOFS || std::env::var_os("ROTORCMS_DIRECT_INTERIOR").is_some() {
+            return Self::direct(k_ii);
+        }
+        match Self::split(cp, interior, k_ii)? {
+            Some(s) => Ok(s),
+            None => Self::direct(k_ii),
+        }
+    }
+
+    /// The pinned split when it applies and passes its residual check (`None` otherwise).
+    pub fn split(cp: &CoupledProblem, interior: &DofSubset, k_ii: &SparseColMat<usize, f64>) -> anyhow::Result<Option<Self>> {
         let rows: super::pinned_interior::InteriorRows = cp
             .transform
             .rows
@@ -168,12 +187,7 @@ impl InteriorSolver {
                     .collect()
             })
             .collect();
-        // ROTORCMS_DIRECT_INTERIOR=1 forces the direct factor (for comparisons).
-        let split = if std::env::var_os("ROTORCMS_DIRECT_INTERIOR").is_some() {
-            None
-        } else {
-            super::pinned_interior::PinnedInterior::new(&rows, interior.len(), &cp.k_orig, &cp.m_orig)?
-        };
+        let split = super::pinned_interior::PinnedInterior::new(&rows, interior.len(), &cp.k_orig, &cp.m_orig)?;
         if let Some(split) = split {
             // Woodbury forms its answer as a difference: prove it on a load that excites
             // everything (a deterministic pseudo-random vector) before trusting it.
@@ -198,13 +212,13 @@ impl InteriorSolver {
                 if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
                     eprintln!("reduce: pinned split accepted (residual {rel:.1e})");
                 }
-                return Ok(Self::Split(split));
+                return Ok(Some(Self::Split(split)));
             }
             if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
                 eprintln!("reduce: pinned split rejected (residual {rel:.1e}); direct factor");
             }
         }
-        Self::direct(k_ii)
+        Ok(None)
     }
 
     /// The Cholesky factor of the assembled K_ii.

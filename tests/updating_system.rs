@@ -72,11 +72,11 @@ fn recovers_connector_parameters_of_the_default_machine() {
         assert!(p.std.is_some(), "{} is identifiable: it needs a standard deviation\n{text}", p.name);
     }
     assert!(r.base.rms_error_pct_after < 1e-3, "{text}");
-    // The thread tie: the smallest singular value (~1e-3 of the largest, 1/85 of the next) is
-    // its direction, and at a 0.1 % frequency/damping scatter its scaled standard
-    // deviation sigma sqrt((J^T J)^-1_kk) exceeds 20 % (the others stay below 5 %): the data
-    // cannot identify it (with this exact synthetic data the residual, hence the reported
-    // std, is ~0, so the noise level is put in by hand here).
+    // The thread tie: the smallest singular value is its direction, and at a 0.1 %
+    // frequency/damping scatter its scaled standard deviation sigma sqrt((J^T J)^-1_kk)
+    // stands far above the others' (which stay below 5 %): the data cannot identify it (with
+    // this exact synthetic data the residual, hence the reported std, is ~0, so the noise
+    // level is put in by hand here).
     let j = &r.base.sensitivity;
     let (m, n) = (j.len(), j[0].len());
     let jm = nalgebra::DMatrix::from_fn(m, n, |a, b| j[a][b]);

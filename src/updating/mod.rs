@@ -200,25 +200,11 @@ struct Problem<'a> {
 
 impl Problem<'_> {
     fn to_x(&self, z: &[f64]) -> Vec<f64> {
-        z.iter()
-            .zip(self.params)
-            .zip(&self.x0)
-            .map(|((&z, p), &x0)| match p.scale {
-                Scale::Log => x0 * z.exp(),
-                Scale::Linear => x0 + z * x0.abs().max(1e-300),
-            })
-            .collect()
+        params::from_scaled(self.params, &self.x0, z)
     }
 
     fn to_z(&self, x: &[f64]) -> Vec<f64> {
-        x.iter()
-            .zip(self.params)
-            .zip(&self.x0)
-            .map(|((&x, p), &x0)| match p.scale {
-                Scale::Log => (x / x0).ln(),
-                Scale::Linear => (x - x0) / x0.abs().max(1e-300),
-            })
-            .collect()
+        params::to_scaled(self.params, &self.x0, x)
     }
 
     fn z_bounds(&self) -> (Vec<f64>, Vec<f64>) {

@@ -378,3 +378,27 @@ material = "steel"
         assert!(e.starts_with("p.toml:"), "{e}");
     }
 }
+
+/// Physical values from scaled ones: log scaling z = ln(x / x0), linear z = (x - x0) / |x0|.
+pub fn from_scaled(params: &[Parameter], x0: &[f64], z: &[f64]) -> Vec<f64> {
+    z.iter()
+        .zip(params)
+        .zip(x0)
+        .map(|((&z, p), &x0)| match p.scale {
+            Scale::Log => x0 * z.exp(),
+            Scale::Linear => x0 + z * x0.abs().max(1e-300),
+        })
+        .collect()
+}
+
+/// Scaled values of physical ones (the inverse of [`from_scaled`]).
+pub fn to_scaled(params: &[Parameter], x0: &[f64], x: &[f64]) -> Vec<f64> {
+    x.iter()
+        .zip(params)
+        .zip(x0)
+        .map(|((&x, p), &x0)| match p.scale {
+            Scale::Log => (x / x0).ln(),
+            Scale::Linear => (x - x0) / x0.abs().max(1e-300),
+        })
+        .collect()
+}

@@ -14,6 +14,7 @@ pub use measured::{UpdateMeasurement, read_measurement};
 pub use params::{ParamKind, Parameter, Scale, apply, current_value, get_field, parse_params, read_params, set_field};
 
 use crate::ema::MeasuredModes;
+use crate::error::InputError;
 use crate::mesh::generators::{PartDefinition, generate, read_part_toml};
 use crate::modal::{ModalRequest, run_modal};
 use anyhow::Context;
@@ -46,6 +47,10 @@ pub struct UpdateOptions {
     pub correlation_limit: f64,
     /// Print progress to stderr.
     pub verbose: bool,
+    /// Stop when the RMS of the residuals is at most this (0: off).
+    pub residual_tolerance: f64,
+    /// Broyden updates of the Jacobian between finite-difference ones.
+    pub broyden: bool,
 }
 
 impl Default for UpdateOptions {
@@ -61,6 +66,8 @@ impl Default for UpdateOptions {
             fmax_factor: 1.3,
             correlation_limit: 0.95,
             verbose: false,
+            residual_tolerance: 0.0,
+            broyden: false,
         }
     }
 }
@@ -338,7 +345,19 @@ pub fn update_part(def: &PartDefinition, measured: &MeasuredModes, params: &[Par
                 }
                 let mut zp = z.to_vec();
                 zp[j] += h;
-                let (rp, _) = prob.eval_z(&zp)?;
+                // A step that loses a paired mode (e.g. two modes mix and one is no longer
+                // typed) is retried on the other side before the update gives up.
+                let rp = match prob.eval_z(&zp) {
+                    Ok((rp, _)) => rp,
+                    Err(first) => {
+                        h = -h;
+                        zp[j] = z[j] + h;
+                        if zp[j] < zl[j] || zp[j] > zu[j] {
+                            return Err(first);
+                        }
+                        prob.eval_z(&zp).map_err(|e| first.context(format!("finite-difference step of parameter '{}' failed on both sides: {e:#}", params[j].name)))?.0
+                    }
+                };
                 Ok(rp.iter().zip(r).map(|(a, b)| (a - b) / h).collect())
             })
             .collect();
@@ -352,7 +371,7 @@ pub fn update_part(def: &PartDefinition, measured: &MeasuredModes, params: &[Par
         &r0,
         &zl,
         &zu,
-        &lm::LmOptions { max_iterations: opts.max_iterations, cost_tolerance: opts.cost_tolerance, step_tolerance: opts.step_tolerance, residual_tolerance: 0.0, broyden: false },
+        &lm::LmOptions { max_iterations: opts.max_iterations, cost_tolerance: opts.cost_tolerance, step_tolerance: opts.step_tolerance, residual_tolerance: opts.residual_tolerance, broyden: opts.broyden },
         |z| prob.eval_z(z).map(|(r, _)| r),
         jac,
         |it, z, cost, r, lambda| {
@@ -499,12 +518,32 @@ pub fn format_update(r: &UpdateResult) -> String {
 pub fn update_command(model_path: &Path, measured_path: &Path, params_path: &Path, json: Option<&Path>) -> anyhow::Result<UpdateResult> {
     let def = read_part_toml(model_path)?;
     let meas = read_measurement(measured_path)?;
-    let params = read_params(params_path)?;
+    let (params, popts) = params::read_params_with_options(params_path)?;
+    // The `[options]` keys that only make sense for a system update are refused here rather
+    // than silently ignored.
+    for (key, set) in [
+        ("mac_min", popts.mac_min.is_some()),
+        ("frequency_window", popts.frequency_window.is_some()),
+        ("variant", popts.variant.is_some()),
+        ("without", !popts.without.is_empty()),
+        ("modes", popts.modes.is_some()),
+        ("damping_weight", popts.damping_weight.is_some()),
+    ] {
+        if set {
+            return Err(InputError::in_file(params_path, format!("options: `{key}` applies to system updates only (the model {} is a part)", model_path.display())).into());
+        }
+    }
+    let d = UpdateOptions::default();
     let opts = UpdateOptions {
         mass_kg: meas.mass_kg,
         weights: meas.weights.clone(),
         verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(),
-        ..Default::default()
+        max_iterations: popts.max_iterations.unwrap_or(d.max_iterations),
+        fd_step: popts.fd_step.unwrap_or(d.fd_step),
+        correlation_limit: popts.correlation_limit.unwrap_or(d.correlation_limit),
+        residual_tolerance: popts.residual_tolerance.unwrap_or(d.residual_tolerance),
+        broyden: popts.broyden.unwrap_or(d.broyden),
+        ..d
     };
     let r = update_part(&def, &meas.modes, &params, &opts)?;
     if let Some(j) = json {

@@ -520,6 +520,23 @@ pub fn solve_generalized_with(
     }
 }
 
+/// [`solve_generalized`] with the symbolic analysis of K's and M's patterns given by the
+/// caller (e.g. kept with an assembly template whose pattern does not change between
+/// evaluations, see `system::linear::AssemblyCache`): no pattern hashing, no analysis here.
+/// The analysis must be the one of these patterns with the ordering `opts.clique_order`
+/// asks for; the results are then identical to [`solve_generalized`]'s.
+pub fn solve_generalized_analysed(
+    k: &faer::sparse::SparseColMat<usize, f64>,
+    m: &faer::sparse::SparseColMat<usize, f64>,
+    opts: &EigenOptions,
+    analysis: &std::sync::Arc<super::factor::Analysis>,
+) -> Result<EigenSolution> {
+    if analysis.symbolic.n() != k.nrows() {
+        bail!("eigen: the given analysis is of order {}, K of order {}", analysis.symbolic.n(), k.nrows());
+    }
+    solve_generalized_given(k, m, opts, Given::Analysis(analysis))
+}
+
 /// The inverse of a positive definite K with its own Sturm count, for problems whose K is
 /// better not factored as one sparse matrix (see `reduction::pinned_interior`).
 pub trait InverseOperator: Sync {
@@ -545,6 +562,8 @@ pub fn solve_generalized_op(
 /// What the caller provides for the shift-invert solves.
 enum Given<'a> {
     Nothing,
+    /// As `Nothing`, with the symbolic analysis given.
+    Analysis(&'a std::sync::Arc<super::factor::Analysis>),
     Factor(&'a SymFactor),
     Operator(&'a dyn InverseOperator),
 }
@@ -566,6 +585,7 @@ fn solve_generalized_given(
             }
             None
         }
+        Given::Analysis(a) => Some(a.clone()),
         _ if opts.reuse_analysis => Some(super::factor::cached_analysis_with(k, m, opts.clique_order)?),
         _ if opts.clique_order => Some(std::sync::Arc::new(super::factor::Analysis::new_clique_aware(k, m)?)),
         _ => Some(std::sync::Arc::new(super::factor::Analysis::new(k, m)?)),
@@ -597,8 +617,8 @@ fn solve_generalized_given(
     let want = opts.n_modes.max(fmax_count.unwrap_or(0)).min(n);
     let sigma = match (&given, opts.shift_hz) {
         (Given::Factor(_) | Given::Operator(_), _) => 0.0,
-        (Given::Nothing, Some(f)) => hz_to_lambda(f),
-        (Given::Nothing, None) => -1e-8 * lscale,
+        (Given::Nothing | Given::Analysis(_), Some(f)) => hz_to_lambda(f),
+        (Given::Nothing | Given::Analysis(_), None) => -1e-8 * lscale,
     };
     if want == 0 {
         return Ok(EigenSolution {
@@ -623,7 +643,7 @@ fn solve_generalized_given(
             }
             Box::new(move |x: faer::MatMut<'_, f64>| f.solve_in_place(x))
         }
-        Given::Nothing => {
+        Given::Nothing | Given::Analysis(_) => {
             let Some(an) = &analysis else { unreachable!("an analysis exists unless an operator is given") };
             let a = an.pattern.shifted(k, m, sigma)?;
             // The shift must lie below the wanted modes (the lowest are sought as the largest

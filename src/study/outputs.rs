@@ -34,7 +34,7 @@ pub fn strain_leaders(model: &SystemModel, sys: &linear::LinearSystem, basis: &l
     let mut per_body: Vec<(Vec<f64>, &str)> = Vec::new();
     for (p, b) in model.parts.iter().zip(&sys.blocks) {
         let ph = basis.phi.subrows(b.offset, b.k.nrows());
-        let kp = &b.k * ph;
+        let kp = &*b.k * ph;
         let e: Vec<f64> = (0..nm).map(|j| (0..ph.nrows()).map(|i| ph[(i, j)] * kp[(i, j)]).sum::<f64>()).collect();
         per_body.push((e, p.name.as_str()));
     }

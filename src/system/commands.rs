@@ -44,10 +44,20 @@ pub fn solve(path: &Path, opts: &SystemOptions, progress: &dyn Fn(&str)) -> anyh
 /// Assemble and solve the modes at rest of an already loaded model (variants and disabled
 /// connectors cost no reload). Returns the seconds for assembly and modes.
 pub fn solve_loaded(model: &SystemModel, opts: &SystemOptions, progress: &dyn Fn(&str)) -> anyhow::Result<(LinearSystem, ModalBasis, [f64; 2])> {
+    solve_loaded_cached(model, opts, None, progress)
+}
+
+/// [`solve_loaded`], assembling through `cache` when given (models that share their parts,
+/// e.g. the evaluations of a system update: see [`linear::AssemblyCache`]).
+pub fn solve_loaded_cached(model: &SystemModel, opts: &SystemOptions, cache: Option<&linear::AssemblyCache>, progress: &dyn Fn(&str)) -> anyhow::Result<(LinearSystem, ModalBasis, [f64; 2])> {
     let t0 = std::time::Instant::now();
     progress("assembling the system");
     let ss = opts.stress_stiffening.unwrap_or(model.spec.analysis.stress_stiffening);
-    let sys = linear::assemble(model, ss, &opts.without).map_err(|e| InputError::in_file(&model.file, e.to_string()))?;
+    let sys = match cache {
+        Some(c) => linear::assemble_cached(model, ss, &opts.without, c),
+        None => linear::assemble(model, ss, &opts.without),
+    }
+    .map_err(|e| InputError::in_file(&model.file, e.to_string()))?;
     let t1 = t0.elapsed().as_secs_f64();
     progress("modes at rest");
     let n_modes = opts.modes.unwrap_or(model.spec.analysis.modes);

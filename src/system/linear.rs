@@ -15,18 +15,20 @@ use faer::sparse::SparseColMat;
 use faer::{Mat, c64};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
+use std::sync::{Arc, OnceLock};
 
 pub use crate::plot::campbell::Whirl;
 
-/// A dense block of a part in system coordinates.
+/// A dense block of a part in system coordinates (shared between the systems assembled from
+/// one [`AssemblyCache`]).
 #[derive(Debug, Clone)]
 pub struct PartBlock {
     /// First DOF.
     pub offset: usize,
     /// Stiffness.
-    pub k: Mat<f64>,
+    pub k: Arc<Mat<f64>>,
     /// Mass.
-    pub m: Mat<f64>,
+    pub m: Arc<Mat<f64>>,
 }
 
 /// Speed-dependent terms of one spinning body.
@@ -38,10 +40,10 @@ pub struct SpinTerm {
     pub ratio: f64,
     /// First system DOF of the body's block.
     pub offset: usize,
-    /// Gyroscopic matrix for unit spin on the body's block (term +Omega G q').
-    pub g: Mat<f64>,
+    /// Gyroscopic matrix for unit spin on the block (term +Omega G q').
+    pub g: Arc<Mat<f64>>,
     /// Speed stiffening for unit spin squared on the block (term +Omega^2 Kw q), when computed.
-    pub kw: Option<Mat<f64>>,
+    pub kw: Option<Arc<Mat<f64>>>,
 }
 
 /// Assembled matrices of the system at the working point.
@@ -61,6 +63,9 @@ pub struct LinearSystem {
     pub blocks: Vec<PartBlock>,
     /// Connectors left out.
     pub disabled: Vec<String>,
+    /// The template K, M and C were assembled on ([`assemble_cached`]), with the eigen
+    /// analysis of its patterns; None for a plain [`assemble`].
+    pub template: Option<Arc<AssemblyTemplate>>,
 }
 
 /// T X T^T for a part: its 3-vectors (interface translations/rotations, contact nodes) rotate
@@ -125,9 +130,38 @@ impl BlockAssembler {
         self.extra.push((j, i, v));
     }
 
-    /// The matrix: the dense `blocks` (offset, square block) plus the scattered entries.
-    fn finish(mut self, blocks: &[(usize, &Mat<f64>)]) -> anyhow::Result<SparseColMat<usize, f64>> {
+    /// The scattered entries by column then row (a stable sort: duplicates keep their order
+    /// of addition, which is the order they are summed in).
+    fn sorted(mut self) -> anyhow::Result<Vec<(usize, usize, f64)>> {
         let n = self.n;
+        for &(j, i, _) in &self.extra {
+            anyhow::ensure!(i < n && j < n, "system assembly: entry ({i}, {j}) out of range {n}");
+        }
+        self.extra.sort_by_key(|e| (e.0, e.1));
+        Ok(self.extra)
+    }
+}
+
+/// The structure of one assembled matrix: its pattern (the blocks' nonzeros and the scattered
+/// entries' positions), the block values on it, and the position each scattered entry (in
+/// sorted order) is added to. The values of a matrix with the same blocks and the same
+/// scattered positions are then one copy and one addition per scattered entry, bit for bit
+/// the sums of the direct assembly: a position without a block value starts from -0.0, the
+/// identity of IEEE addition (-0.0 + x = x for every x, +0.0 included).
+#[derive(Debug)]
+struct MatrixTemplate {
+    sym: faer::sparse::SymbolicSparseColMat<usize>,
+    base: Vec<f64>,
+    /// (col, row) of the sorted scattered entries.
+    keys: Vec<(usize, usize)>,
+    /// Value index each sorted scattered entry is added to.
+    dst: Vec<usize>,
+}
+
+impl MatrixTemplate {
+    /// The structure for the dense `blocks` (offset, square block) and the sorted scattered
+    /// entries `extra` (see [`BlockAssembler::sorted`]).
+    fn build(n: usize, blocks: &[(usize, &Mat<f64>)], extra: &[(usize, usize, f64)]) -> anyhow::Result<Self> {
         let mut blocks = blocks.to_vec();
         blocks.sort_by_key(|b| b.0);
         for w in blocks.windows(2) {
@@ -136,11 +170,6 @@ impl BlockAssembler {
         if let Some(b) = blocks.last() {
             anyhow::ensure!(b.0 + b.1.nrows() <= n && b.1.nrows() == b.1.ncols(), "system assembly: part block out of range");
         }
-        for &(j, i, _) in &self.extra {
-            anyhow::ensure!(i < n && j < n, "system assembly: entry ({i}, {j}) out of range {n}");
-        }
-        // Scattered entries by column then row, duplicates summed in their order of addition.
-        self.extra.sort_by_key(|e| (e.0, e.1));
         // Block of each column.
         let mut col_block = vec![usize::MAX; n];
         for (bi, (off, x)) in blocks.iter().enumerate() {
@@ -149,27 +178,31 @@ impl BlockAssembler {
             }
         }
         let mut col_ptr = Vec::with_capacity(n + 1);
-        let nnz_est: usize = blocks.iter().map(|(_, x)| x.nrows() * x.ncols()).sum::<usize>() + self.extra.len();
+        let nnz_est: usize = blocks.iter().map(|(_, x)| x.nrows() * x.ncols()).sum::<usize>() + extra.len();
         let mut row_idx: Vec<usize> = Vec::with_capacity(nnz_est);
-        let mut val: Vec<f64> = Vec::with_capacity(nnz_est);
+        let mut base: Vec<f64> = Vec::with_capacity(nnz_est);
+        let mut dst = vec![0usize; extra.len()];
         col_ptr.push(0);
         let mut e = 0usize;
         for j in 0..n {
             let e_end = {
                 let mut k = e;
-                while k < self.extra.len() && self.extra[k].0 == j {
+                while k < extra.len() && extra[k].0 == j {
                     k += 1;
                 }
                 k
             };
-            let push = |i: usize, v: f64, row_idx: &mut Vec<usize>, val: &mut Vec<f64>| {
-                if row_idx.len() > col_ptr[j] && *row_idx.last().unwrap_or(&usize::MAX) == i {
-                    if let Some(l) = val.last_mut() {
-                        *l += v;
-                    }
+            let start = row_idx.len();
+            // A scattered entry: onto the last position of the column when it is the same row
+            // (duplicates, and an entry on a block value), else a new position.
+            let scatter = |k: usize, row_idx: &mut Vec<usize>, base: &mut Vec<f64>, dst: &mut Vec<usize>| {
+                let i = extra[k].1;
+                if row_idx.len() > start && row_idx.last() == Some(&i) {
+                    dst[k] = row_idx.len() - 1;
                 } else {
                     row_idx.push(i);
-                    val.push(v);
+                    base.push(-0.0);
+                    dst[k] = row_idx.len() - 1;
                 }
             };
             let bi = col_block[j];
@@ -177,35 +210,188 @@ impl BlockAssembler {
                 let (off, x) = &blocks[bi];
                 let col = x.col(j - off);
                 // Scattered entries above the block, the block merged with those inside, then below.
-                while e < e_end && self.extra[e].1 < *off {
-                    push(self.extra[e].1, self.extra[e].2, &mut row_idx, &mut val);
+                while e < e_end && extra[e].1 < *off {
+                    scatter(e, &mut row_idx, &mut base, &mut dst);
                     e += 1;
                 }
                 for r in 0..x.nrows() {
                     let i = off + r;
                     let v = col[r];
                     if v != 0.0 {
-                        push(i, v, &mut row_idx, &mut val);
+                        row_idx.push(i);
+                        base.push(v);
                     }
-                    while e < e_end && self.extra[e].1 == i {
-                        push(i, self.extra[e].2, &mut row_idx, &mut val);
+                    while e < e_end && extra[e].1 == i {
+                        scatter(e, &mut row_idx, &mut base, &mut dst);
                         e += 1;
                     }
                 }
             }
             while e < e_end {
-                push(self.extra[e].1, self.extra[e].2, &mut row_idx, &mut val);
+                scatter(e, &mut row_idx, &mut base, &mut dst);
                 e += 1;
             }
             col_ptr.push(row_idx.len());
         }
         let sym = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-        Ok(SparseColMat::new(sym, val))
+        Ok(Self { sym, base, keys: extra.iter().map(|e| (e.0, e.1)).collect(), dst })
     }
+
+    /// The matrix for scattered entries `extra` (sorted) at the template's positions; None
+    /// when their positions differ from the template's.
+    fn values(&self, extra: &[(usize, usize, f64)]) -> Option<SparseColMat<usize, f64>> {
+        if extra.len() != self.keys.len() || extra.iter().zip(&self.keys).any(|(e, k)| (e.0, e.1) != *k) {
+            return None;
+        }
+        let mut v = self.base.clone();
+        for (e, &d) in extra.iter().zip(&self.dst) {
+            v[d] += e.2;
+        }
+        Some(SparseColMat::new(self.sym.clone(), v))
+    }
+
+    /// Is `a` stored on this template's pattern?
+    fn same_pattern(&self, a: &SparseColMat<usize, f64>) -> bool {
+        let s = a.symbolic();
+        s.nrows() == self.sym.nrows() && s.col_nnz().is_none() && s.col_ptr() == self.sym.col_ptr() && s.row_idx() == self.sym.row_idx()
+    }
+}
+
+/// The parts' share of a system assembly, kept by an [`AssemblyCache`]: the parts it was made
+/// for (superelements by identity, placement, damping), their rotated blocks and spin
+/// matrices, the K, M and C structures, and the eigen analysis of the K and M patterns.
+#[derive(Debug)]
+pub struct AssemblyTemplate {
+    n: usize,
+    stress_stiffening: bool,
+    /// Per part: superelement, offset, rotation, Rayleigh and modal damping.
+    parts: Vec<(Arc<crate::reduction::craig_bampton::Superelement>, usize, Matrix3<f64>, Option<[f64; 2]>, Option<f64>)>,
+    blocks: Vec<PartBlock>,
+    c_blocks: Vec<(usize, Arc<Mat<f64>>)>,
+    /// Per part: rotated gyroscopic and speed-stiffening matrices (when the part spun).
+    part_spin: Vec<Option<(Arc<Mat<f64>>, Option<Arc<Mat<f64>>>)>>,
+    k: MatrixTemplate,
+    m: MatrixTemplate,
+    c: MatrixTemplate,
+    /// Clique-aware analysis of the K and M patterns (made by the first modal solve).
+    analysis: OnceLock<Arc<crate::eigen::factor::Analysis>>,
+}
+
+impl AssemblyTemplate {
+    /// Are the parts of `model` the template's (the same superelements, placed and damped the
+    /// same way)?
+    fn fits(&self, model: &SystemModel, stress_stiffening: bool) -> bool {
+        self.n == model.ndof
+            && self.stress_stiffening == stress_stiffening
+            && self.parts.len() == model.parts.len()
+            && self.parts.iter().zip(&model.parts).all(|((se, off, rot, ray, md), p)| {
+                Arc::ptr_eq(se, &p.se) && *off == p.offset && *rot == p.rot && *ray == p.rayleigh && *md == p.modal_damping
+            })
+    }
+
+    /// The clique-aware eigen analysis ([`crate::eigen::factor::Analysis::new_clique_aware`])
+    /// of `sys`'s K and M when they are on this template's patterns (made once, then shared).
+    fn analysis_for(&self, sys: &LinearSystem) -> anyhow::Result<Option<Arc<crate::eigen::factor::Analysis>>> {
+        if !(self.k.same_pattern(&sys.k) && self.m.same_pattern(&sys.m)) {
+            return Ok(None);
+        }
+        if let Some(a) = self.analysis.get() {
+            return Ok(Some(a.clone()));
+        }
+        // Two evaluations may both make it the first time: the same deterministic result.
+        let a = Arc::new(crate::eigen::factor::Analysis::new_clique_aware(sys.k.as_ref(), sys.m.as_ref())?);
+        let _ = self.analysis.set(a.clone());
+        Ok(Some(self.analysis.get().cloned().unwrap_or(a)))
+    }
+}
+
+/// Reuse of the parts' share between assemblies of models that differ in connectors, rigid
+/// bodies or point masses only (a system update: each evaluation rebuilds the model with the
+/// parts of the nominal model): the first [`assemble_cached`] keeps its template, later ones
+/// whose parts are the same superelements ([`std::sync::Arc::ptr_eq`]) at the same placement
+/// copy the block values and add the scattered entries, and their modal solve reuses the
+/// symbolic analysis. Results are bit-identical to [`assemble`]'s. Thread-safe (shared by
+/// the parallel finite-difference evaluations).
+#[derive(Debug, Default)]
+pub struct AssemblyCache {
+    template: OnceLock<Arc<AssemblyTemplate>>,
+}
+
+impl AssemblyCache {
+    /// An empty cache (the first assembly fills it).
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// Rotated blocks of part `pi`: K, M, C and, when it spins, the gyroscopic and speed
+/// stiffening matrices.
+#[allow(clippy::type_complexity)]
+fn part_matrices(model: &SystemModel, pi: usize, stress_stiffening: bool) -> anyhow::Result<(PartBlock, Mat<f64>, Option<(Arc<Mat<f64>>, Option<Arc<Mat<f64>>>)>)> {
+    let p = &model.parts[pi];
+    let groups = groups_of(&p.se);
+    let k = rotate_block(p.se.k.to_faer(), &groups, &p.rot);
+    let m = rotate_block(p.se.m.to_faer(), &groups, &p.rot);
+    let nr = k.nrows();
+    let mut c = Mat::<f64>::zeros(nr, nr);
+    if let Some([a, b]) = p.rayleigh {
+        c = &m * faer::Scale(a) + &k * faer::Scale(b);
+    }
+    if let Some(z) = p.modal_damping {
+        // Modal coordinates: DOFs not in any interface.
+        let mut is_b = vec![false; nr];
+        for i in &p.se.interfaces {
+            for &d in &i.dofs {
+                is_b[d] = true;
+            }
+        }
+        for j in 0..nr {
+            if !is_b[j] {
+                let (kj, mj) = (p.se.k.get(j, j), p.se.m.get(j, j));
+                if kj > 0.0 && mj > 0.0 {
+                    c[(j, j)] += 2.0 * z * (kj * mj).sqrt();
+                }
+            }
+        }
+    }
+    let mut spin = None;
+    if model.body_omega(BodyRef::Part(pi)).norm() > 0.0 {
+        if let Some(rot) = &p.se.rotating {
+            let g = rotate_block(rot.gyro_inertial.to_faer(), &groups, &p.rot);
+            let kw = if stress_stiffening {
+                match rot.stress_stiffening(rot.spin_axis) {
+                    Some(ks) => {
+                        let kw = &ks - rot.convective.to_faer();
+                        Some(Arc::new(rotate_block(kw, &groups, &p.rot)))
+                    }
+                    None => {
+                        eprintln!("warning: part '{}' has no stress stiffening (no frame interface in its recipe); spin stiffening left out", p.name);
+                        None
+                    }
+                }
+            } else {
+                None
+            };
+            spin = Some((Arc::new(g), kw));
+        } else {
+            anyhow::bail!("part '{}' spins but its superelement has no rotating-body terms", p.name);
+        }
+    }
+    Ok((PartBlock { offset: p.offset, k: Arc::new(k), m: Arc::new(m) }, c, spin))
 }
 
 /// Assemble the system matrices. Connectors named in `disable` are left out (e.g. the hand).
 pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]) -> anyhow::Result<LinearSystem> {
+    assemble_with(model, stress_stiffening, disable, None)
+}
+
+/// [`assemble`] through an [`AssemblyCache`]: the parts' blocks are made once and reused while
+/// the model's parts are the cached ones (the same result, bit for bit).
+pub fn assemble_cached(model: &SystemModel, stress_stiffening: bool, disable: &[String], cache: &AssemblyCache) -> anyhow::Result<LinearSystem> {
+    assemble_with(model, stress_stiffening, disable, Some(cache))
+}
+
+fn assemble_with(model: &SystemModel, stress_stiffening: bool, disable: &[String], cache: Option<&AssemblyCache>) -> anyhow::Result<LinearSystem> {
     for d in disable {
         if !model.connectors.iter().any(|c| &c.name == d) {
             anyhow::bail!("connector '{d}' (to disable) is not a connector of the model");
@@ -216,66 +402,33 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
     disable.extend(model.connectors.iter().filter(|c| !c.in_variant(&model.variant)).map(|c| c.name.clone()));
     let disable = &disable[..];
     let n = model.ndof;
+    let tmpl = cache.and_then(|c| c.template.get()).filter(|t| t.fits(model, stress_stiffening)).cloned();
     let mut tk = BlockAssembler::new(n);
     let mut tm = BlockAssembler::new(n);
     let mut tc = BlockAssembler::new(n);
-    let mut c_blocks: Vec<(usize, Mat<f64>)> = Vec::new();
+    let mut c_blocks: Vec<(usize, Arc<Mat<f64>>)> = Vec::new();
     let mut blocks = Vec::new();
+    let mut part_spin = Vec::new();
     let mut spin = Vec::new();
     let ref_ratio = model.reference_ratio();
     for (pi, p) in model.parts.iter().enumerate() {
-        let groups = groups_of(&p.se);
-        let k = rotate_block(p.se.k.to_faer(), &groups, &p.rot);
-        let m = rotate_block(p.se.m.to_faer(), &groups, &p.rot);
-        let nr = k.nrows();
-        let mut c = Mat::<f64>::zeros(nr, nr);
-        if let Some([a, b]) = p.rayleigh {
-            c = &m * faer::Scale(a) + &k * faer::Scale(b);
-        }
-        if let Some(z) = p.modal_damping {
-            // Modal coordinates: DOFs not in any interface.
-            let mut is_b = vec![false; nr];
-            for i in &p.se.interfaces {
-                for &d in &i.dofs {
-                    is_b[d] = true;
-                }
+        let omega = model.body_omega(BodyRef::Part(pi));
+        let cached = tmpl.as_ref().filter(|t| (omega.norm() > 0.0) == t.part_spin[pi].is_some());
+        let (b, c, s) = match cached {
+            Some(t) => (t.blocks[pi].clone(), t.c_blocks[pi].1.clone(), t.part_spin[pi].clone()),
+            None => {
+                let (b, c, s) = part_matrices(model, pi, stress_stiffening)?;
+                (b, Arc::new(c), s)
             }
-            for j in 0..nr {
-                if !is_b[j] {
-                    let (kj, mj) = (p.se.k.get(j, j), p.se.m.get(j, j));
-                    if kj > 0.0 && mj > 0.0 {
-                        c[(j, j)] += 2.0 * z * (kj * mj).sqrt();
-                    }
-                }
-            }
+        };
+        if let (Some((g, kw)), Some(rot)) = (&s, &p.se.rotating) {
+            let e = p.rot * Vector3::from(rot.spin_axis);
+            let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
+            spin.push(SpinTerm { body: p.name.clone(), ratio, offset: p.offset, g: g.clone(), kw: kw.clone() });
         }
         c_blocks.push((p.offset, c));
-        let omega = model.body_omega(BodyRef::Part(pi));
-        if omega.norm() > 0.0 {
-            if let Some(rot) = &p.se.rotating {
-                let e = p.rot * Vector3::from(rot.spin_axis);
-                let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
-                let g = rotate_block(rot.gyro_inertial.to_faer(), &groups, &p.rot);
-                let kw = if stress_stiffening {
-                    match rot.stress_stiffening(rot.spin_axis) {
-                        Some(ks) => {
-                            let kw = &ks - rot.convective.to_faer();
-                            Some(rotate_block(kw, &groups, &p.rot))
-                        }
-                        None => {
-                            eprintln!("warning: part '{}' has no stress stiffening (no frame interface in its recipe); spin stiffening left out", p.name);
-                            None
-                        }
-                    }
-                } else {
-                    None
-                };
-                spin.push(SpinTerm { body: p.name.clone(), ratio, offset: p.offset, g, kw });
-            } else {
-                anyhow::bail!("part '{}' spins but its superelement has no rotating-body terms", p.name);
-            }
-        }
-        blocks.push(PartBlock { offset: p.offset, k, m });
+        blocks.push(b);
+        part_spin.push(s);
     }
     for (ri, r) in model.rigid.iter().enumerate() {
         let o = r.offset;
@@ -295,7 +448,7 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
             let ratio = if ref_ratio != 0.0 { omega.dot(&e) / ref_ratio } else { 0.0 };
             let sk = super::model::skew(&e);
             let g = Mat::<f64>::from_fn(6, 6, |i, j| if i >= 3 && j >= 3 { -jp * sk[(i - 3, j - 3)] } else { 0.0 });
-            spin.push(SpinTerm { body: r.name.clone(), ratio, offset: o, g, kw: None });
+            spin.push(SpinTerm { body: r.name.clone(), ratio, offset: o, g: Arc::new(g), kw: None });
         }
     }
     for pm in &model.point_masses {
@@ -320,23 +473,68 @@ pub fn assemble(model: &SystemModel, stress_stiffening: bool, disable: &[String]
         if disable.contains(&c.name) {
             continue;
         }
-        for (a, &da) in c.dofs.iter().enumerate() {
+        // Column by column (contiguous memory: a contact connector has thousands of DOFs)
+        // when the connector's DOFs are distinct: each position is then added to once per
+        // connector, so the order within it changes no sum (the sort is stable and keeps the
+        // connectors' order); else row by row, as the entries were always added.
+        let mut sorted_dofs = c.dofs.clone();
+        sorted_dofs.sort_unstable();
+        if sorted_dofs.windows(2).all(|w| w[0] != w[1]) {
             for (b, &db) in c.dofs.iter().enumerate() {
-                if c.k[(a, b)] != 0.0 {
-                    tk.add(da, db, c.k[(a, b)]);
+                let (kc, cc) = (c.k.col(b), c.c.col(b));
+                for (a, &da) in c.dofs.iter().enumerate() {
+                    if kc[a] != 0.0 {
+                        tk.add(da, db, kc[a]);
+                    }
+                    if cc[a] != 0.0 {
+                        tc.add(da, db, cc[a]);
+                    }
                 }
-                if c.c[(a, b)] != 0.0 {
-                    tc.add(da, db, c.c[(a, b)]);
+            }
+        } else {
+            for (a, &da) in c.dofs.iter().enumerate() {
+                for (b, &db) in c.dofs.iter().enumerate() {
+                    if c.k[(a, b)] != 0.0 {
+                        tk.add(da, db, c.k[(a, b)]);
+                    }
+                    if c.c[(a, b)] != 0.0 {
+                        tc.add(da, db, c.c[(a, b)]);
+                    }
                 }
             }
         }
     }
-    let kb: Vec<(usize, &Mat<f64>)> = blocks.iter().map(|b: &PartBlock| (b.offset, &b.k)).collect();
-    let mb: Vec<(usize, &Mat<f64>)> = blocks.iter().map(|b: &PartBlock| (b.offset, &b.m)).collect();
-    let cb: Vec<(usize, &Mat<f64>)> = c_blocks.iter().map(|(o, c)| (*o, c)).collect();
-    let (k, m, c) = (tk.finish(&kb)?, tm.finish(&mb)?, tc.finish(&cb)?);
+    let (ek, em, ec) = (tk.sorted()?, tm.sorted()?, tc.sorted()?);
+    let disabled = disable.to_vec();
+    // The template's structures, when the scattered entries sit where they did.
+    if let Some(t) = &tmpl {
+        if let (Some(k), Some(m), Some(c)) = (t.k.values(&ek), t.m.values(&em), t.c.values(&ec)) {
+            return Ok(LinearSystem { n, k, m, c, spin, blocks, disabled, template: Some(t.clone()) });
+        }
+        if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
+            let diff = |t: &MatrixTemplate, e: &[(usize, usize, f64)]| {
+                if t.keys.len() != e.len() { format!("{} entries, template {}", e.len(), t.keys.len()) } else { t.keys.iter().zip(e).position(|(k, e)| *k != (e.0, e.1)).map_or("same".into(), |i| format!("entry {i}: {:?} vs {:?}", t.keys[i], (e[i].0, e[i].1))) }
+            };
+            eprintln!("assembly: scattered entries moved (K {}, M {}, C {}): full assembly", diff(&t.k, &ek), diff(&t.m, &em), diff(&t.c, &ec));
+        }
+    }
+    let kb: Vec<(usize, &Mat<f64>)> = blocks.iter().map(|b: &PartBlock| (b.offset, &*b.k)).collect();
+    let mb: Vec<(usize, &Mat<f64>)> = blocks.iter().map(|b: &PartBlock| (b.offset, &*b.m)).collect();
+    let cb: Vec<(usize, &Mat<f64>)> = c_blocks.iter().map(|(o, c)| (*o, &**c)).collect();
+    let (kt, mt, ct) = (MatrixTemplate::build(n, &kb, &ek)?, MatrixTemplate::build(n, &mb, &em)?, MatrixTemplate::build(n, &cb, &ec)?);
     drop((kb, mb, cb));
-    Ok(LinearSystem { n, k, m, c, spin, blocks, disabled: disable.to_vec() })
+    let missing = || anyhow::anyhow!("system assembly: scattered entries differ from their own structure");
+    let (k, m, c) = (kt.values(&ek).ok_or_else(missing)?, mt.values(&em).ok_or_else(missing)?, ct.values(&ec).ok_or_else(missing)?);
+    let mut template = None;
+    if let Some(cache) = cache {
+        if cache.template.get().is_none() {
+            let parts = model.parts.iter().map(|p| (p.se.clone(), p.offset, p.rot, p.rayleigh, p.modal_damping)).collect();
+            let t = Arc::new(AssemblyTemplate { n, stress_stiffening, parts, blocks: blocks.clone(), c_blocks, part_spin, k: kt, m: mt, c: ct, analysis: OnceLock::new() });
+            let _ = cache.template.set(t);
+        }
+        template = cache.template.get().filter(|t| t.fits(model, stress_stiffening) && t.k.same_pattern(&k)).cloned();
+    }
+    Ok(LinearSystem { n, k, m, c, spin, blocks, disabled, template })
 }
 
 /// Modes at rest (undamped, speed zero) and the system projected on them.
@@ -406,7 +604,12 @@ pub fn modal_basis(sys: &LinearSystem, n_modes: usize, full_limit: usize) -> any
             max_basis: 400,
             ..Default::default()
         };
-        let sol = crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?;
+        // Systems assembled on one template share the analysis of its patterns (the same as
+        // the pattern-keyed cache gives, without hashing the patterns every time).
+        let sol = match sys.template.as_ref().map(|t| t.analysis_for(sys)).transpose()?.flatten() {
+            Some(a) => crate::eigen::lanczos::solve_generalized_analysed(&sys.k, &sys.m, &opts, &a)?,
+            None => crate::eigen::lanczos::solve_generalized(&sys.k, &sys.m, &opts)?,
+        };
         // Lanczos returns M-orthonormal Ritz vectors of residual <= tol: the projected
         // stiffness is diag(lambda) to that accuracy, no n x nnz product needed.
         let m = sol.vectors.ncols();

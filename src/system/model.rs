@@ -11,6 +11,7 @@ use crate::reduction::craig_bampton::Superelement;
 use nalgebra::{Matrix3, Matrix6, Vector3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// A frame of the kinematic tree, resolved.
 #[derive(Debug, Clone)]
@@ -38,10 +39,12 @@ pub struct PartBody {
     pub name: String,
     /// Frame index.
     pub frame: Option<usize>,
-    /// The superelement.
-    pub se: Superelement,
-    /// The mesh it was reduced from (for pictures and recovery).
-    pub mesh: Mesh,
+    /// The superelement (shared with the model it was reused from, see
+    /// [`SystemModel::from_str_reusing`]: a system update rebuilds the model per evaluation
+    /// and the parts' blocks are assembled once, see [`super::linear::AssemblyCache`]).
+    pub se: Arc<Superelement>,
+    /// The mesh it was reduced from (for pictures and recovery; shared like `se`).
+    pub mesh: Arc<Mesh>,
     /// Part axes in system coordinates.
     pub rot: Matrix3<f64>,
     /// Part origin in system coordinates.
@@ -523,8 +526,8 @@ impl SystemModel {
                 Ok(PartBody {
                     name: p.name.clone(),
                     frame: job.frame,
-                    se,
-                    mesh: input.mesh,
+                    se: Arc::new(se),
+                    mesh: Arc::new(input.mesh),
                     rot: job.rot,
                     origin: job.origin,
                     offset: 0,

@@ -542,9 +542,9 @@ impl NonlinearProblem {
         let mut kw = Mat::<f64>::zeros(m, m);
         for s in &solved.sys.spin {
             let p = basis.subrows(s.offset, s.g.nrows());
-            g += (p.transpose() * (&s.g * p)) * faer::Scale(s.ratio);
+            g += (p.transpose() * (&*s.g * p)) * faer::Scale(s.ratio);
             if let Some(k) = &s.kw {
-                kw += (p.transpose() * (k * p)) * faer::Scale(s.ratio * s.ratio);
+                kw += (p.transpose() * (&**k * p)) * faer::Scale(s.ratio * s.ratio);
             }
         }
         // Connectors.

@@ -222,7 +222,7 @@ fn body_inertia(s: &Solved, rigid: &[Vec<f64>], body: BodyRef) -> Option<(f64, V
             let (off, nr) = (b.offset, b.m.nrows());
             // Rigid fields restricted to the block: M_b T gives the body's own inertia load.
             let field = |c: usize| Mat::<f64>::from_fn(nr, 1, |i, _| rigid[c][off + i]);
-            let mt: Vec<Mat<f64>> = (0..6).map(|c| &b.m * field(c)).collect();
+            let mt: Vec<Mat<f64>> = (0..6).map(|c| &*b.m * field(c)).collect();
             let dot = |a: usize, bm: &Mat<f64>| (0..nr).map(|i| rigid[a][off + i] * bm[(i, 0)]).sum::<f64>();
             let mass = dot(0, &mt[0]);
             if mass.is_nan() || mass <= 0.0 {

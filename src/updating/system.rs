@@ -16,7 +16,7 @@ use crate::error::InputError;
 use crate::study::ParamValue;
 use crate::study::apply::{self, FieldPath, MeshBase};
 use crate::system::SystemModel;
-use crate::system::commands::{SystemOptions, solve_loaded};
+use crate::system::commands::{SystemOptions, solve_loaded_cached};
 use crate::system::linear;
 use anyhow::Context;
 use rayon::prelude::*;
@@ -119,6 +119,9 @@ struct SysProblem<'a> {
     x0: Vec<f64>,
     evaluations: AtomicUsize,
     eval_seconds: std::sync::Mutex<f64>,
+    /// The parts' share of the assembly, made by the first evaluation (every evaluation
+    /// takes its parts from `nominal`, only `part.NAME.mesh.*` parameters re-reduce one).
+    assembly: linear::AssemblyCache,
 }
 
 /// Value at `fp` in the system tree (or, for mesh paths, in the part definition).
@@ -207,13 +210,16 @@ impl SysProblem<'_> {
         self.evaluations.fetch_add(1, Ordering::Relaxed);
         let model = self.load(x).with_context(|| format!("system model at parameters {x:?}"))?;
         let t_load = t0.elapsed().as_secs_f64();
-        let e = evaluate_model(&model, &self.sopts, &self.sensor_rows, self.pairing == Pairing::Type)?;
+        let (e, [t_asm, t_modes]) = evaluate_model(&model, &self.sopts, &self.sensor_rows, self.pairing == Pairing::Type, Some(&self.assembly))?;
         let t = t0.elapsed().as_secs_f64();
         if let Ok(mut s) = self.eval_seconds.lock() {
             *s += t;
         }
         if std::env::var_os("ROTORCMS_VERBOSE").is_some() {
-            eprintln!("update: evaluation {:.2} s (model {t_load:.2} s, assembly and modes {:.2} s)", t, t - t_load);
+            eprintln!(
+                "update: evaluation {t:.2} s (model {t_load:.2} s, assembly {t_asm:.2} s, modes at rest {t_modes:.2} s, damped modes and sensors {:.2} s)",
+                t - t_load - t_asm - t_modes
+            );
         }
         Ok(e)
     }
@@ -317,8 +323,9 @@ impl SysProblem<'_> {
 
 /// Modes at rest of a loaded model: frequencies, damping ratios (of the damped mode at speed
 /// zero with the largest share of each undamped mode), shapes at the sensor rows, types.
-fn evaluate_model(model: &SystemModel, sopts: &SystemOptions, sensor_rows: &[Vec<(usize, f64)>], kinds: bool) -> anyhow::Result<Eval> {
-    let (sys, basis, _) = solve_loaded(model, sopts, &|_| {})?;
+/// Also returns the seconds of the assembly and of the modes at rest.
+fn evaluate_model(model: &SystemModel, sopts: &SystemOptions, sensor_rows: &[Vec<(usize, f64)>], kinds: bool, cache: Option<&linear::AssemblyCache>) -> anyhow::Result<(Eval, [f64; 2])> {
+    let (sys, basis, times) = solve_loaded_cached(model, sopts, cache, &|_| {})?;
     let cm = linear::modes_at_speed(&basis, 0.0)?;
     let nm = basis.frequencies_hz.len();
     let zeta: Vec<f64> = (0..nm)
@@ -340,7 +347,7 @@ fn evaluate_model(model: &SystemModel, sopts: &SystemOptions, sensor_rows: &[Vec
     for i in 0..sys.n {
         mass_kg += rx[i] * y[i];
     }
-    Ok(Eval { freqs: basis.frequencies_hz.clone(), zeta, shapes, kinds, mass_kg })
+    Ok((Eval { freqs: basis.frequencies_hz.clone(), zeta, shapes, kinds, mass_kg }, times))
 }
 
 /// Update the parameters of the system file `system` against `measured` (with shapes at the
@@ -477,6 +484,7 @@ pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String]
         x0: x0.clone(),
         evaluations: AtomicUsize::new(0),
         eval_seconds: std::sync::Mutex::new(0.0),
+        assembly: linear::AssemblyCache::new(),
     };
     // Bounds: the model must load at each bound (connector laws check their own ranges);
     // mesh parameters are checked on the edited part definition only (no reduction).
@@ -688,7 +696,7 @@ pub fn synthetic_measurement(system_text: &str, system: &Path, cache_dir: &Path,
         .map(|s| model.sensors.iter().find(|x| &x.name == s).map(|x| x.row.clone()).ok_or_else(|| anyhow::anyhow!("no sensor '{s}'")))
         .collect::<anyhow::Result<_>>()?;
     let sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), variant: variant.map(str::to_string), modes: Some(model.spec.analysis.modes), ..Default::default() };
-    let e = evaluate_model(&model, &sopts, &rows, false)?;
+    let (e, _) = evaluate_model(&model, &sopts, &rows, false, None)?;
     let mut s = String::from("units = \"SI\"\n");
     s += &format!("sensors = [{}]\n", sensors.iter().map(|x| format!("\"{x}\"")).collect::<Vec<_>>().join(", "));
     for &j in which {

@@ -787,6 +787,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         }
         Command::Update { model, measured, params, json, cache } => {
             if crate::updating::system::is_system_file(&model)? {
+                keep_freed_memory();
                 let r = crate::updating::system::update_system_command(&model, &measured, &params, json.as_deref(), &cache)?;
                 print!("{}", crate::updating::system::format_system_update(&r));
             } else {
@@ -839,4 +840,20 @@ pub fn write_mesh(mesh: &crate::mesh::Mesh, out: &Path) -> anyhow::Result<()> {
         }
     }
     .map_err(|e| anyhow::anyhow!("writing {}: {e}", out.display()))
+}
+
+/// Keep freed memory in the process for the rest of the run instead of returning it to the
+/// system (glibc: large blocks from the heap instead of their own mappings, and no trimming
+/// of the heap). For commands that allocate and free the same few hundred MB over and over:
+/// a system update's evaluations (matrices, factor, Lanczos basis, about 400 MB each) then
+/// reuse pages instead of faulting in fresh zeroed ones, which took a quarter of the CPU time
+/// (default machine, 53 evaluations: system time 9.3 s -> 1.3 s; the peak resident memory
+/// grows from 1.35 to 1.9 GB). No effect on results; no-op off glibc.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator parameters; called before the work starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
 }

@@ -113,13 +113,20 @@ pub enum Command {
         #[arg(long)]
         plot: Option<PathBuf>,
     },
-    /// Correlate a model (part TOML) with measured modes (UFF 55/58 or a TOML table).
+    /// Correlate a model (part TOML or system file) with measured modes (UFF 55/58 or a TOML table).
     Correlate {
         /// Part definition or system file (.toml).
         model: PathBuf,
         /// Measured modes.
         #[arg(long)]
         measured: PathBuf,
+        /// System models: map of the UFF's measured DOFs to the system sensors (TOML
+        /// `[[map]] node, direction, sensor`, or only `tolerance`); default: by position.
+        #[arg(long)]
+        map: Option<PathBuf>,
+        /// Superelement cache (system models).
+        #[arg(long, default_value = "reductions/cache")]
+        cache: PathBuf,
     },
     /// Update model parameters against measured modes (Levenberg-Marquardt).
     Update {
@@ -137,6 +144,10 @@ pub enum Command {
         /// Superelement cache (system models).
         #[arg(long, default_value = "reductions/cache")]
         cache: PathBuf,
+        /// System models: map of the UFF's measured DOFs to the system sensors (TOML
+        /// `[[map]] node, direction, sensor`, or only `tolerance`); default: by position.
+        #[arg(long)]
+        map: Option<PathBuf>,
     },
     /// Diagnose the sim-to-real gap of a part: where the model departs from the measurement,
     /// which unmodelled effect explains it, how far the gap shrinks.
@@ -781,15 +792,25 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Correlate { model, measured } => {
-            print!("{}", crate::updating::correlate_command(&model, &measured)?);
+        Command::Correlate { model, measured, map, cache } => {
+            if crate::updating::system::is_system_file(&model)? {
+                print!("{}", crate::updating::system::correlate_system_command(&model, &measured, map.as_deref(), &cache)?);
+            } else {
+                if let Some(m) = &map {
+                    return Err(crate::error::InputError::in_file(m, format!("--map applies to system models; {} is a part definition", model.display())).into());
+                }
+                print!("{}", crate::updating::correlate_command(&model, &measured)?);
+            }
             Ok(())
         }
-        Command::Update { model, measured, params, json, cache } => {
+        Command::Update { model, measured, params, json, cache, map } => {
             if crate::updating::system::is_system_file(&model)? {
-                let r = crate::updating::system::update_system_command(&model, &measured, &params, json.as_deref(), &cache)?;
+                let r = crate::updating::system::update_system_command_mapped(&model, &measured, &params, map.as_deref(), json.as_deref(), &cache)?;
                 print!("{}", crate::updating::system::format_system_update(&r));
             } else {
+                if let Some(m) = &map {
+                    return Err(crate::error::InputError::in_file(m, format!("--map applies to system models; {} is a part definition", model.display())).into());
+                }
                 let r = crate::updating::update_command(&model, &measured, &params, json.as_deref())?;
                 print!("{}", crate::updating::format_update(&r));
             }

@@ -8,6 +8,7 @@ pub mod lm;
 pub mod measured;
 pub mod pairing;
 pub mod params;
+pub mod sensor_map;
 pub mod system;
 
 pub use measured::{UpdateMeasurement, read_measurement};

@@ -10,6 +10,7 @@
 
 use super::lm;
 use super::params::{ParamKind, Parameter, ParamsOptions, Scale};
+use super::sensor_map::{SensorMapping, ShapeSource};
 use super::{CorrelatedPair, IterationRecord, PairResult, ParameterResult, UpdateResult, max_abs, rms};
 use crate::ema::MeasuredModes;
 use crate::error::InputError;
@@ -70,6 +71,9 @@ pub struct SystemUpdateResult {
     pub pairing: String,
     /// Sensors of the measured shapes.
     pub sensors: Vec<String>,
+    /// How the measured DOFs of a UFF were mapped to the sensors (None for a TOML with
+    /// `sensors = [..]` or without shapes).
+    pub sensor_map: Option<SensorMapping>,
     /// Weight of the damping residuals (0: not used).
     pub damping_weight: f64,
     /// Per pair: mode indices, MAC and damping.
@@ -220,73 +224,7 @@ impl SysProblem<'_> {
 
     /// Model mode index per measured mode, and the MAC per pair (MAC pairing only).
     fn pair(&self, e: &Eval) -> anyhow::Result<(Vec<usize>, Vec<Option<f64>>)> {
-        let meas = &self.measured.modes;
-        let fmax = e.freqs.iter().cloned().fold(0.0, f64::max);
-        // Rigid-body modes of a free system never pair.
-        let elastic: Vec<usize> = (0..e.freqs.len()).filter(|&j| e.freqs[j] > 1e-3 * fmax.max(1.0) && e.freqs[j] > 0.01).collect();
-        let who = |i: usize| format!("measured mode {} ({:.3} Hz)", i + 1, meas[i].frequency_hz);
-        match self.pairing {
-            Pairing::Mac => {
-                let mut cand = Vec::new();
-                for (i, m) in meas.iter().enumerate() {
-                    let s: Vec<f64> = m.shape.iter().map(|z| z.re).collect();
-                    for &j in &elastic {
-                        let df = (e.freqs[j] / m.frequency_hz - 1.0).abs();
-                        let mac = modal_mac(&s, &e.shapes[j]);
-                        if df <= self.window && mac >= self.mac_min {
-                            // Shape and frequency both count: (1 - MAC) + |df| / window.
-                            cand.push(((1.0 - mac) + df / self.window, mac, i, j));
-                        }
-                    }
-                }
-                cand.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let mut out = vec![usize::MAX; meas.len()];
-                let mut macs = vec![None; meas.len()];
-                let mut used = vec![false; e.freqs.len()];
-                for (_, mac, i, j) in cand {
-                    if out[i] != usize::MAX || used[j] {
-                        continue;
-                    }
-                    out[i] = j;
-                    macs[i] = Some(mac);
-                    used[j] = true;
-                }
-                if let Some(i) = out.iter().position(|&j| j == usize::MAX) {
-                    anyhow::bail!(
-                        "{}: no model mode within {:.0} % in frequency has MAC >= {} at the sensors (the {} system modes reach {:.1} Hz; raise [options] modes, frequency_window or lower mac_min)",
-                        who(i),
-                        100.0 * self.window,
-                        self.mac_min,
-                        e.freqs.len(),
-                        fmax
-                    );
-                }
-                Ok((out, macs))
-            }
-            Pairing::Order => {
-                let mut out = Vec::new();
-                for (i, m) in meas.iter().enumerate() {
-                    let o = m.order.unwrap_or(0) as usize;
-                    let j = *elastic.get(o.wrapping_sub(1)).ok_or_else(|| anyhow::anyhow!("{}: order {o}, the model has {} elastic modes at rest (raise [options] modes)", who(i), elastic.len()))?;
-                    out.push(j);
-                }
-                Ok((out, vec![None; meas.len()]))
-            }
-            Pairing::Type | Pairing::Frequency => {
-                let mut counts = std::collections::BTreeMap::<String, usize>::new();
-                let model: Vec<super::pairing::ModelMode> = elastic
-                    .iter()
-                    .map(|&j| {
-                        let kind = e.kinds.get(j).cloned().unwrap_or_else(|| "-".into());
-                        let c = counts.entry(kind.clone()).or_default();
-                        *c += 1;
-                        super::pairing::ModelMode { frequency_hz: e.freqs[j], kind, wave_number: 0, order: *c, members: vec![j] }
-                    })
-                    .collect();
-                let idx = super::pairing::pair(&super::pairing::targets(self.measured), &model).map_err(|m| anyhow::anyhow!("{}: {m}", self.system.display()))?;
-                Ok((idx.iter().map(|&k| elastic[k]).collect(), vec![None; meas.len()]))
-            }
-        }
+        pair_modes(self.measured, self.pairing, self.mac_min, self.window, self.system, e)
     }
 
     fn damped_rows(&self) -> Vec<usize> {
@@ -312,6 +250,78 @@ impl SysProblem<'_> {
         let e = self.evaluate_x(&self.to_x(z))?;
         let (r, _, _) = self.residuals(&e)?;
         Ok((r, e))
+    }
+}
+
+/// Model mode index per measured mode (the mode of `e` paired with it), and the MAC per pair
+/// (MAC pairing only).
+fn pair_modes(measured: &MeasuredModes, pairing: Pairing, mac_min: f64, window: f64, system: &Path, e: &Eval) -> anyhow::Result<(Vec<usize>, Vec<Option<f64>>)> {
+    let meas = &measured.modes;
+    let fmax = e.freqs.iter().cloned().fold(0.0, f64::max);
+    // Rigid-body modes of a free system never pair.
+    let elastic: Vec<usize> = (0..e.freqs.len()).filter(|&j| e.freqs[j] > 1e-3 * fmax.max(1.0) && e.freqs[j] > 0.01).collect();
+    let who = |i: usize| format!("measured mode {} ({:.3} Hz)", i + 1, meas[i].frequency_hz);
+    match pairing {
+        Pairing::Mac => {
+            let mut cand = Vec::new();
+            for (i, m) in meas.iter().enumerate() {
+                let s: Vec<f64> = m.shape.iter().map(|z| z.re).collect();
+                for &j in &elastic {
+                    let df = (e.freqs[j] / m.frequency_hz - 1.0).abs();
+                    let mac = modal_mac(&s, &e.shapes[j]);
+                    if df <= window && mac >= mac_min {
+                        // Shape and frequency both count: (1 - MAC) + |df| / window.
+                        cand.push(((1.0 - mac) + df / window, mac, i, j));
+                    }
+                }
+            }
+            cand.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let mut out = vec![usize::MAX; meas.len()];
+            let mut macs = vec![None; meas.len()];
+            let mut used = vec![false; e.freqs.len()];
+            for (_, mac, i, j) in cand {
+                if out[i] != usize::MAX || used[j] {
+                    continue;
+                }
+                out[i] = j;
+                macs[i] = Some(mac);
+                used[j] = true;
+            }
+            if let Some(i) = out.iter().position(|&j| j == usize::MAX) {
+                anyhow::bail!(
+                    "{}: no model mode within {:.0} % in frequency has MAC >= {} at the sensors (the {} system modes reach {:.1} Hz; raise [options] modes, frequency_window or lower mac_min)",
+                    who(i),
+                    100.0 * window,
+                    mac_min,
+                    e.freqs.len(),
+                    fmax
+                );
+            }
+            Ok((out, macs))
+        }
+        Pairing::Order => {
+            let mut out = Vec::new();
+            for (i, m) in meas.iter().enumerate() {
+                let o = m.order.unwrap_or(0) as usize;
+                let j = *elastic.get(o.wrapping_sub(1)).ok_or_else(|| anyhow::anyhow!("{}: order {o}, the model has {} elastic modes at rest (raise [options] modes)", who(i), elastic.len()))?;
+                out.push(j);
+            }
+            Ok((out, vec![None; meas.len()]))
+        }
+        Pairing::Type | Pairing::Frequency => {
+            let mut counts = std::collections::BTreeMap::<String, usize>::new();
+            let model: Vec<super::pairing::ModelMode> = elastic
+                .iter()
+                .map(|&j| {
+                    let kind = e.kinds.get(j).cloned().unwrap_or_else(|| "-".into());
+                    let c = counts.entry(kind.clone()).or_default();
+                    *c += 1;
+                    super::pairing::ModelMode { frequency_hz: e.freqs[j], kind, wave_number: 0, order: *c, members: vec![j] }
+                })
+                .collect();
+            let idx = super::pairing::pair(&super::pairing::targets(measured), &model).map_err(|m| anyhow::anyhow!("{}: {m}", system.display()))?;
+            Ok((idx.iter().map(|&k| elastic[k]).collect(), vec![None; meas.len()]))
+        }
     }
 }
 
@@ -346,6 +356,14 @@ fn evaluate_model(model: &SystemModel, sopts: &SystemOptions, sensor_rows: &[Vec
 /// Update the parameters of the system file `system` against `measured` (with shapes at the
 /// system sensors `sensors`, when given).
 pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String], weights: Option<Vec<f64>>, params: &[Parameter], popts: &ParamsOptions, params_file: &Path, cache_dir: &Path) -> anyhow::Result<SystemUpdateResult> {
+    update_system_with(system, measured, &ShapeSource::Sensors(sensors.to_vec()), weights, params, popts, params_file, cache_dir)
+}
+
+/// [`update_system`] with the measured shapes given by `source`: at named sensors, or at the
+/// DOFs of a UFF that are mapped to the system's sensors (by position or a map file) once the
+/// nominal model is loaded.
+#[allow(clippy::too_many_arguments)]
+pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &ShapeSource, weights: Option<Vec<f64>>, params: &[Parameter], popts: &ParamsOptions, params_file: &Path, cache_dir: &Path) -> anyhow::Result<SystemUpdateResult> {
     let t_start = std::time::Instant::now();
     let verbose = std::env::var_os("ROTORCMS_VERBOSE").is_some();
     let log = |s: String| {
@@ -433,6 +451,12 @@ pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String]
     if sopts.modes.is_none() {
         sopts.modes = Some(nominal.spec.analysis.modes);
     }
+    let (mapped_measured, sensors, sensor_map) = source.resolve(measured, &nominal.sensors, system)?;
+    if let Some(m) = &sensor_map {
+        log(super::sensor_map::format_mapping(m));
+    }
+    let measured = &mapped_measured;
+    let sensors = &sensors[..];
     let mut sensor_rows = Vec::new();
     for s in sensors {
         let row = nominal.sensors.iter().find(|x| &x.name == s).map(|x| x.row.clone()).ok_or_else(|| {
@@ -631,6 +655,7 @@ pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String]
         variant: prob.nominal.variant.clone(),
         pairing: format!("{pairing:?}").to_lowercase(),
         sensors: sensors.to_vec(),
+        sensor_map,
         damping_weight,
         system_pairs,
         seconds: t_start.elapsed().as_secs_f64(),
@@ -641,6 +666,9 @@ pub fn update_system(system: &Path, measured: &MeasuredModes, sensors: &[String]
 /// Text report of a system update: the part report plus MAC and damping per pair.
 pub fn format_system_update(r: &SystemUpdateResult) -> String {
     let mut s = format!("system '{}' (variant {}), pairing by {}\n", r.system, r.variant, r.pairing);
+    if let Some(m) = &r.sensor_map {
+        s += &super::sensor_map::format_mapping(m);
+    }
     s += &super::format_update(&r.base);
     let _ = writeln!(s, "  measured [Hz]  mode  MAC before -> after   damping measured  model before -> after");
     let f = |x: Option<f64>, p: usize| x.map_or("-".to_string(), |v| format!("{v:.p$}"));
@@ -664,13 +692,20 @@ pub fn format_system_update(r: &SystemUpdateResult) -> String {
 
 /// `rotorcms update SYSTEM.toml --measured FILE --params PARAMS.toml [--json OUT]`.
 pub fn update_system_command(model_path: &Path, measured_path: &Path, params_path: &Path, json: Option<&Path>, cache_dir: &Path) -> anyhow::Result<SystemUpdateResult> {
+    update_system_command_mapped(model_path, measured_path, params_path, None, json, cache_dir)
+}
+
+/// `rotorcms update SYSTEM.toml --measured FILE --params PARAMS.toml [--map MAP.toml] [--json
+/// OUT]`: a UFF's measured DOFs are mapped to the system's sensors by position, or by the
+/// map file (`[[map]] node, direction, sensor`; or only `tolerance`, `uff_length_unit`).
+pub fn update_system_command_mapped(model_path: &Path, measured_path: &Path, params_path: &Path, map: Option<&Path>, json: Option<&Path>, cache_dir: &Path) -> anyhow::Result<SystemUpdateResult> {
     let meas = super::read_measurement(measured_path)?;
     if meas.modes.modes.is_empty() {
         return Err(InputError::in_file(measured_path, "no measured modes").into());
     }
-    let sensors = super::measured::read_sensor_names(measured_path)?;
+    let source = ShapeSource::of_measured(measured_path, map)?;
     let (params, popts) = super::params::read_params_with_options(params_path)?;
-    let r = update_system(model_path, &meas.modes, &sensors, meas.weights.clone(), &params, &popts, params_path, cache_dir)?;
+    let r = update_system_with(model_path, &meas.modes, &source, meas.weights.clone(), &params, &popts, params_path, cache_dir)?;
     if let Some(j) = json {
         let text = serde_json::to_string_pretty(&r)?;
         crate::atomic_write::write_atomic(j, text.as_bytes()).with_context(|| format!("writing {}", j.display()))?;
@@ -693,8 +728,63 @@ pub fn synthetic_measurement(system_text: &str, system: &Path, cache_dir: &Path,
     s += &format!("sensors = [{}]\n", sensors.iter().map(|x| format!("\"{x}\"")).collect::<Vec<_>>().join(", "));
     for &j in which {
         anyhow::ensure!(j < e.freqs.len(), "mode {} not computed ({} modes)", j + 1, e.freqs.len());
-        s += &format!("\n[[mode]]\nfrequency_hz = {:e}\ndamping_ratio = {:e}\n", e.freqs[j], e.zeta[j]);
+        // An undamped system's damping ratios are round-off (+-1e-15): written as 0.
+        s += &format!("\n[[mode]]\nfrequency_hz = {:e}\ndamping_ratio = {:e}\n", e.freqs[j], e.zeta[j].max(0.0));
         s += &format!("shape = [{}]\n", e.shapes[j].iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(", "));
     }
+    Ok(s)
+}
+
+/// `rotorcms correlate SYSTEM.toml --measured FILE [--map MAP.toml]`: the nominal system's
+/// modes at rest paired with the measured modes (by MAC at the sensors when the measurement
+/// has shapes, mapped from a UFF's DOFs by position or the map file; else by type, order or
+/// frequency), with the frequency errors, the MAC per pair and the mapping report.
+pub fn correlate_system_command(system: &Path, measured_path: &Path, map: Option<&Path>, cache_dir: &Path) -> anyhow::Result<String> {
+    let meas = super::read_measurement(measured_path)?;
+    if meas.modes.modes.is_empty() {
+        return Err(InputError::in_file(measured_path, "no measured modes").into());
+    }
+    let source = ShapeSource::of_measured(measured_path, map)?;
+    let text = std::fs::read_to_string(system).map_err(|e| InputError::in_file(system, format!("cannot read: {e}")))?;
+    let model = SystemModel::from_str(&text, system, cache_dir, None, &|_| {})?;
+    let (measured, sensors, mapping) = source.resolve(&meas.modes, &model.sensors, system)?;
+    let mut rows = Vec::new();
+    for s in &sensors {
+        let have: Vec<&str> = model.sensors.iter().map(|x| x.name.as_str()).collect();
+        rows.push(model.sensors.iter().find(|x| &x.name == s).map(|x| x.row.clone()).ok_or_else(|| InputError::in_file(measured_path, format!("sensor '{s}' is not a sensor of {} (it has {have:?})", system.display())))?);
+    }
+    let n = measured.modes.len();
+    let with_shapes = measured.modes.iter().filter(|m| !m.shape.is_empty()).count();
+    if with_shapes != 0 && with_shapes != n {
+        return Err(InputError::in_file(measured_path, format!("{with_shapes} of {n} modes have a shape; give one for every mode or none")).into());
+    }
+    if with_shapes > 0 && sensors.is_empty() {
+        return Err(InputError::in_file(measured_path, "shapes are given without `sensors = [..]` naming the system sensors").into());
+    }
+    let pairing = if with_shapes > 0 {
+        Pairing::Mac
+    } else if measured.modes.iter().any(|m| m.mode_type.is_some()) {
+        Pairing::Type
+    } else if measured.modes.iter().all(|m| m.order.is_some()) {
+        Pairing::Order
+    } else {
+        Pairing::Frequency
+    };
+    let sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), modes: Some(model.spec.analysis.modes), ..Default::default() };
+    let e = evaluate_model(&model, &sopts, &rows, pairing == Pairing::Type)?;
+    let (idx, macs) = pair_modes(&measured, pairing, 0.6, 0.3, system, &e)?;
+    let mut s = format!("system '{}' (variant {}), pairing by {}\n", model.name, model.variant, format!("{pairing:?}").to_lowercase());
+    if let Some(m) = &mapping {
+        s += &super::sensor_map::format_mapping(m);
+    }
+    writeln!(s, "  measured [Hz]   model [Hz]  mode   error %     MAC   damping measured / model")?;
+    let mut errs = Vec::new();
+    for ((m, &j), mac) in measured.modes.iter().zip(&idx).zip(&macs) {
+        let err = 100.0 * (e.freqs[j] - m.frequency_hz) / m.frequency_hz;
+        errs.push(err);
+        let zm = m.damping_ratio.map_or("-".to_string(), |z| format!("{z:.4}"));
+        writeln!(s, "  {:>12.3}  {:>11.3}  {:>4}  {:>8.3}  {:>6}   {zm} / {:.4}", m.frequency_hz, e.freqs[j], j + 1, err, mac.map_or("-".to_string(), |v| format!("{v:.4}")), e.zeta[j])?;
+    }
+    writeln!(s, "RMS error {:.3} %, max {:.3} %; model mass {:.6} kg", rms(&errs), max_abs(&errs), e.mass_kg)?;
     Ok(s)
 }

@@ -135,11 +135,9 @@ const POINTS: &[(u64, &str, [f64; 3], [f64; 3], i64)] = &[
     (999, "b3", [0.0, 0.0, 0.7], [1000.0, 1000.0, 1000.0], 1),
 ];
 
-/// Write the "measured" UFF: modes `which` of the truth system as dataset 55 (x, y, z per node
-/// in its displacement system), nodes as dataset 15 in mm with dataset 164, and dataset 18
-/// with system 5 = rotated 90 deg about z (local x = global y). `mm_units = false` leaves the
-/// 164 out (a file in mm read as metres). Returns the path.
-fn write_measured_uff(name: &str, which: &[usize], mm_units: bool) -> PathBuf {
+/// The truth system's modes `which` with shapes at every measured point in x, y, z (in the
+/// order of POINTS), then at the hammer point (last value).
+fn truth_modes(name: &str, which: &[usize]) -> rotorcms::updating::UpdateMeasurement {
     let mut extra = String::new();
     let mut names = Vec::new();
     for (node, body, p, _, _) in POINTS {
@@ -149,11 +147,25 @@ fn write_measured_uff(name: &str, which: &[usize], mm_units: bool) -> PathBuf {
             names.push(n);
         }
     }
+    // An impact point off the axis, hit obliquely: every mode (torsion and axial included) moves it.
+    extra += "[[sensor]]\nname = \"hammer\"\npoint = \"b3\"\nat = [0.03, 0.02, 0.7]\ndirection = [0.57735, 0.57735, 0.57735]\n";
+    names.push("hammer".into());
     let truth = system_text(TRUTH.0, TRUTH.1, TRUTH.2, &extra);
     let sys_path = write(&format!("truth_{name}.toml"), &truth);
-    let cache = tmp("cache");
-    let meas = synthetic_measurement(&truth, &sys_path, &cache, &names, which, None).unwrap();
-    let meas = parse_measurement_toml(&meas, Path::new("synthetic.toml")).unwrap();
+    let meas = synthetic_measurement(&truth, &sys_path, &tmp("cache"), &names, which, None).unwrap();
+    parse_measurement_toml(&meas, Path::new("synthetic.toml")).unwrap()
+}
+
+/// Components of mode `m` at point `i` in the node's displacement system (system 5 has axes
+/// (y, -x, z)).
+fn local(m: &rotorcms::ema::MeasuredMode, i: usize) -> [f64; 3] {
+    let u: Vec<f64> = (0..3).map(|c| m.shape[3 * i + c].re).collect();
+    if POINTS[i].4 == 5 { [u[1], -u[0], u[2]] } else { [u[0], u[1], u[2]] }
+}
+
+/// Datasets 164 (mm; left out when `mm_units` is false: a file in mm read as metres), 18
+/// (system 5 = rotated 90 deg about z: local x = global y) and 15 (the nodes, in mm).
+fn geometry_datasets(mm_units: bool) -> Vec<Dataset> {
     let mut ds = Vec::new();
     if mm_units {
         ds.push(Dataset::Units(Units { code: 5, description: b"mm (milli-newton)".to_vec(), temperature_mode: 2, length: 1000.0, force: 1000.0, temperature: 1.0, temperature_offset: 273.15 }));
@@ -168,14 +180,16 @@ fn write_measured_uff(name: &str, which: &[usize], mm_units: bool) -> PathBuf {
         format: 15,
         nodes: POINTS.iter().map(|(id, _, p, o, cs)| Node { id: *id, def_cs: 1, disp_cs: *cs, color: 1, xyz: [0, 1, 2].map(|k| 1e3 * p[k] + o[k]) }).collect(),
     }));
+    ds
+}
+
+/// Write the "measured" UFF: modes `which` of the truth system as dataset 55 (x, y, z per node
+/// in its displacement system) after the geometry datasets. Returns the path.
+fn write_measured_uff(name: &str, which: &[usize], mm_units: bool) -> PathBuf {
+    let meas = truth_modes(name, which);
+    let mut ds = geometry_datasets(mm_units);
     for (k, m) in meas.modes.modes.iter().enumerate() {
-        let mut values = Vec::new();
-        for (i, (_, _, _, _, cs)) in POINTS.iter().enumerate() {
-            let u: Vec<f64> = (0..3).map(|c| m.shape[3 * i + c].re).collect();
-            // Components in the node's displacement system: system 5 has axes (y, -x, z).
-            let local = if *cs == 5 { [u[1], -u[0], u[2]] } else { [u[0], u[1], u[2]] };
-            values.push(local.iter().map(|&x| num_complex::Complex64::new(x, 0.0)).collect());
-        }
+        let values = (0..POINTS.len()).map(|i| local(m, i).iter().map(|&x| num_complex::Complex64::new(x, 0.0)).collect()).collect();
         ds.push(Dataset::Modes55(Mode55 {
             id_lines: [b"synthetic modes".to_vec(), b"three rigid bodies".to_vec(), b"".to_vec(), b"".to_vec(), b"".to_vec()],
             model_type: 1,
@@ -310,4 +324,61 @@ fn uff_nodes_that_map_to_no_sensor_are_an_error_naming_file_and_nodes() {
     let bad = write("bad_map4.toml", "[[map]]\nnode = 101\ndirection = 1\nsensr = \"b1_x\"\n");
     let e = format!("{:#}", correlate_system_command(&system, &uff, Some(&bad), &cache).unwrap_err());
     assert!(e.contains("bad_map4.toml:4"), "{e}");
+}
+
+/// Receptance FRFs (dataset 58, 5-300 Hz at 0.01 Hz) of the truth system's ten modes from
+/// the hammer point to seven responses, one of them along -x (node 103 direction -1) and one at
+/// the far node: identified by pLSCF (`read_measured`), mapped by position, updated.
+#[test]
+fn uff_frfs_identified_mapped_and_updated() {
+    let cache = tmp("cache");
+    let system = write("nominal_frf.toml", &system_text(NOMINAL.0, NOMINAL.1, NOMINAL.2, ""));
+    let which: Vec<usize> = (0..10).collect();
+    let meas = truth_modes("frf", &which);
+    let outputs: [(usize, i64, i64); 7] = [(0, 1, 1), (0, 2, 1), (1, 1, 1), (1, 3, 1), (2, 1, -1), (2, 2, 1), (3, 1, 1)];
+    let (f0, df, n) = (5.0, 0.01, 29501);
+    let mut ds = geometry_datasets(true);
+    for &(i, c, sign) in &outputs {
+        let data: Vec<num_complex::Complex64> = (0..n)
+            .map(|k| {
+                let w = 2.0 * std::f64::consts::PI * (f0 + k as f64 * df);
+                meas.modes
+                    .modes
+                    .iter()
+                    .map(|m| {
+                        let wr = 2.0 * std::f64::consts::PI * m.frequency_hz;
+                        let z = m.damping_ratio.unwrap();
+                        let psi_o = sign as f64 * local(m, i)[(c - 1) as usize];
+                        let psi_h = m.shape.last().unwrap().re;
+                        num_complex::Complex64::new(psi_o * psi_h, 0.0) / num_complex::Complex64::new(wr * wr - w * w, 2.0 * z * wr * w)
+                    })
+                    .sum()
+            })
+            .collect();
+        let mut f = rotorcms::ema::uff::Function58::new_even(f0, df, data, true);
+        f.rsp_node = POINTS[i].0 as i64;
+        f.rsp_dir = sign * c;
+        f.ref_node = 900;
+        f.ref_dir = 1;
+        f.axes[1].data_type = 8;
+        ds.push(Dataset::Function58(f));
+    }
+    let uff = tmp("frf.uff");
+    write_uff(&uff, &ds, true).unwrap();
+    let params = params_file("params_frf.toml");
+    let r = update_system_command_mapped(&system, &uff, &params, None, None, &cache).unwrap();
+    let text = format_system_update(&r);
+    println!("{text}");
+    let m = r.sensor_map.as_ref().unwrap();
+    let got: Vec<(i64, i64, &str, f64)> = m.mapped.iter().map(|d| (d.node, d.direction, d.sensor.as_str(), d.sign)).collect();
+    assert_eq!(got, vec![(101, 1, "b1_x", 1.0), (101, 2, "b1_y", 1.0), (102, 1, "b2_minus_y", -1.0), (102, 3, "b2_z", 1.0), (103, -1, "b3_x", -1.0), (103, 2, "b3_y", 1.0)], "{text}");
+    assert!(m.notes.iter().any(|n| n.contains("node 999 +1")), "{text}");
+    assert_eq!(r.base.pairs.len(), which.len(), "all ten modes identified: {text}");
+    for (p, truth) in r.base.parameters.iter().zip([TRUTH.0, TRUTH.1, TRUTH.2]) {
+        let e = (p.r#final / truth - 1.0).abs();
+        assert!(e < 1e-3, "{}: {} vs truth {truth} ({:.4} %)\n{text}", p.name, p.r#final, 100.0 * e);
+    }
+    for p in &r.system_pairs {
+        assert!(p.mac_after.unwrap() > 0.999, "{text}");
+    }
 }

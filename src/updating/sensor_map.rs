@@ -47,7 +47,7 @@ pub struct MeasuredGeometry {
     pub file: PathBuf,
     /// Metres per UFF length unit.
     pub length_unit_m: f64,
-    /// Where the length unit came from ("dataset 164", "map file", "none given: metres").
+    /// Where the length unit came from ("dataset 164", "map file ...", "no dataset 164: metres assumed").
     pub length_unit_source: String,
     /// Nodes by label.
     pub nodes: BTreeMap<i64, NodeGeometry>,
@@ -113,7 +113,7 @@ pub fn measured_geometry(u: &UffFile, file: &Path, length_unit_m: Option<f64>) -
             // Dataset 164 gives file units per SI unit (1000 for mm).
             (1.0 / x.length, "dataset 164".to_string())
         }
-        (None, None) => (1.0, "none given (no dataset 164): metres".to_string()),
+        (None, None) => (1.0, "no dataset 164: metres assumed".to_string()),
     };
     if !(unit_m.is_finite() && unit_m > 0.0) {
         return Err(err(format!("length unit {unit_m} m must be positive")));
@@ -359,6 +359,9 @@ pub fn map_by_position(dofs: &[(i64, i64)], geom: &MeasuredGeometry, sensors: &[
                             sensors[j].name
                         ));
                     }
+                }
+                if let Some(rel) = &sensors[j].relative_to {
+                    notes.push(format!("{who}: sensor '{}' measures relative to {rel}, while a UFF DOF is usually absolute motion: check, or give a map file", sensors[j].name));
                 }
                 cands.push(Cand { dof: k, sensor: j, d, cos: c })
             }

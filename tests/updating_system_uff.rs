@@ -304,7 +304,7 @@ fn uff_nodes_that_map_to_no_sensor_are_an_error_naming_file_and_nodes() {
     let json = tmp("bad.json");
     let _ = std::fs::remove_file(&json);
     let e = format!("{:#}", update_system_command_mapped(&system, &uff, &params, None, Some(&json), &cache).unwrap_err());
-    assert!(e.contains("measured_no_units.uff") && e.contains("no measured DOF maps") && e.contains("node 101 +1") && e.contains("node 999"), "{e}");
+    assert!(e.contains("measured_no_units.uff") && e.contains("no measured DOF maps") && e.contains("node 101 at [53.0000, -2.0000, 126.0000] m (nearest sensor 'b3_x' at 136.063 m)") && e.contains("node 999"), "{e}");
     assert!(!json.exists(), "nothing is written on error");
     let e = format!("{:#}", correlate_system_command(&system, &uff, None, &cache).unwrap_err());
     assert!(e.contains("measured_no_units.uff") && e.contains("node 101"), "{e}");

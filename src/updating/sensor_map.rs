@@ -291,7 +291,7 @@ fn dir_label(d: i64) -> String {
 }
 
 fn fmt_mm(d: f64) -> String {
-    format!("{:.2} mm", 1e3 * d)
+    if d < 1.0 { format!("{:.2} mm", 1e3 * d) } else { format!("{d:.3} m") }
 }
 
 /// Map the measured DOFs to sensors by position (nearest parallel sensor within `tolerance_m`).
@@ -312,7 +312,8 @@ pub fn map_by_position(dofs: &[(i64, i64)], geom: &MeasuredGeometry, sensors: &[
         cos: f64,
     }
     let mut cands: Vec<Cand> = Vec::new();
-    let mut misses: Vec<String> = Vec::new();
+    // Per node without a mapped DOF: position and nearest sensor on any of its axes.
+    let mut misses: BTreeMap<i64, (Option<Vector3<f64>>, Option<(usize, f64)>)> = BTreeMap::new();
     for (k, &(node, dir)) in dofs.iter().enumerate() {
         let who = format!("node {node} {}", dir_label(dir));
         let a = dir.abs();
@@ -322,7 +323,7 @@ pub fn map_by_position(dofs: &[(i64, i64)], geom: &MeasuredGeometry, sensors: &[
         }
         let Some(g) = geom.nodes.get(&node) else {
             notes.push(format!("{who}: node has no coordinates in the file, skipped"));
-            misses.push(format!("node {node} (no coordinates)"));
+            misses.insert(node, (None, None));
             continue;
         };
         let v = g.axes[(a - 1) as usize] * dir.signum() as f64;
@@ -369,7 +370,12 @@ pub fn map_by_position(dofs: &[(i64, i64)], geom: &MeasuredGeometry, sensors: &[
                 let p = g.position;
                 let near = nearest.map(|(j, d)| format!("nearest sensor on this axis: '{}' at {}", sensors[j].name, fmt_mm(d))).unwrap_or_else(|| "no sensor on this axis".into());
                 notes.push(format!("{who} at [{:.4}, {:.4}, {:.4}] m: no sensor within {} on this axis ({near}), skipped", p.x, p.y, p.z, fmt_mm(tolerance_m)));
-                misses.push(format!("node {node} {} at [{:.4}, {:.4}, {:.4}] m ({near})", dir_label(dir), p.x, p.y, p.z));
+                let e = misses.entry(node).or_insert((Some(p), None));
+                if let Some((j, d)) = nearest
+                    && e.1.is_none_or(|(_, b)| d < b)
+                {
+                    e.1 = Some((j, d));
+                }
             }
         }
     }
@@ -402,7 +408,24 @@ pub fn map_by_position(dofs: &[(i64, i64)], geom: &MeasuredGeometry, sensors: &[
         mapped.push(MappedDof { node, direction: dir, sensor: sensors[c.sensor].name.clone(), sign: c.cos.signum(), distance_m: Some(c.d), alignment: Some(c.cos.abs()) });
     }
     if mapped.is_empty() {
-        let list = if misses.is_empty() { notes.join("; ") } else { misses.join("; ") };
+        let list = if misses.is_empty() {
+            notes.join("; ")
+        } else {
+            misses
+                .iter()
+                .map(|(n, (p, near))| match p {
+                    None => format!("node {n} (no coordinates)"),
+                    Some(p) => format!(
+                        "node {n} at [{:.4}, {:.4}, {:.4}] m ({})",
+                        p.x,
+                        p.y,
+                        p.z,
+                        near.map_or("no sensor on its axes".to_string(), |(j, d)| format!("nearest sensor '{}' at {}", sensors[j].name, fmt_mm(d)))
+                    ),
+                })
+                .collect::<Vec<_>>()
+                .join("; ")
+        };
         return Err(InputError::in_file(
             &geom.file,
             format!("no measured DOF maps to a sensor of {} within {} on a parallel axis: {list} (check the units, or give a map file --map)", system.display(), fmt_mm(tolerance_m)),
@@ -555,6 +578,10 @@ impl ShapeSource {
                     Some(m) if !m.map.is_empty() => map_explicit(&measured.dofs, Some(geometry), sensors, m, &geometry.file, system)?,
                     m => map_by_position(&measured.dofs, geometry, sensors, m.as_ref().and_then(|m| m.tolerance).unwrap_or(DEFAULT_TOLERANCE_M), system)?,
                 };
+                let mut mapping = mapping;
+                if mapping.mapped.len() < 3 {
+                    mapping.notes.push(format!("only {} sensor(s) mapped: the MAC cannot tell modes apart well (pairing leans on the frequency window)", mapping.mapped.len()));
+                }
                 let (modes, names) = apply_mapping(measured, &mapping);
                 Ok((modes, names, Some(mapping)))
             }
@@ -630,7 +657,7 @@ mod tests {
         assert!(notes.contains("node 3 +1") && notes.contains("a_y_rel") && notes.contains("node 1 +3"), "{notes}");
         // Nothing maps at 1 mm tolerance except node 2: at 0.1 mm nothing does.
         let e = map_by_position(&dofs, &g, &sensors, 1e-4, Path::new("sys.toml")).unwrap_err().to_string();
-        assert!(e.starts_with("m.uff:") && e.contains("node 1 +1") && e.contains("node 3 +1"), "{e}");
+        assert!(e.starts_with("m.uff:") && e.contains("node 1 at [0.1000, 0.0000, 0.0030] m (nearest sensor 'a_x' at 3.00 mm)") && e.contains("node 3 at"), "{e}");
     }
 
     #[test]

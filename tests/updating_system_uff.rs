@@ -127,8 +127,10 @@ direction = [0.0, 1.0, 0.0]
 const NOMINAL: (f64, f64, f64) = (1.2e6, 0.6e6, 1.0);
 const TRUTH: (f64, f64, f64) = (1.38e6, 0.54e6, 1.08);
 
-/// Measured points: (node, body, exact point, node offset in mm, displacement system).
-const POINTS: &[(u64, &str, [f64; 3], [f64; 3], i64)] = &[
+/// A measured point: (node, body, exact point, node offset in mm, displacement system).
+type Point = (u64, &'static str, [f64; 3], [f64; 3], i64);
+
+const POINTS: &[Point] = &[
     (101, "b1", [0.05, 0.0, 0.125], [3.0, -2.0, 1.0], 1),
     (102, "b2", [0.0, 0.05, 0.375], [-2.0, 2.0, 2.0], 5),
     (103, "b3", [0.0, 0.0, 0.7], [1.0, 1.0, -3.0], 1),

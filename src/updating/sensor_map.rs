@@ -170,7 +170,7 @@ pub fn measured_geometry(u: &UffFile, file: &Path, length_unit_m: Option<f64>) -
         if *format == 2420 {
             // Rows must be orthonormal axes.
             let e = (cs.r * cs.r.transpose() - Matrix3::identity()).abs().max();
-            if !(e < 1e-4) {
+            if e.is_nan() || e >= 1e-4 {
                 return Err(format!("coordinate system {id}: the transformation matrix is not orthonormal (|R R^T - I| = {e:.2e})"));
             }
         }
@@ -313,7 +313,8 @@ pub fn map_by_position(dofs: &[(i64, i64)], geom: &MeasuredGeometry, sensors: &[
     }
     let mut cands: Vec<Cand> = Vec::new();
     // Per node without a mapped DOF: position and nearest sensor on any of its axes.
-    let mut misses: BTreeMap<i64, (Option<Vector3<f64>>, Option<(usize, f64)>)> = BTreeMap::new();
+    type Miss = (Option<Vector3<f64>>, Option<(usize, f64)>);
+    let mut misses: BTreeMap<i64, Miss> = BTreeMap::new();
     for (k, &(node, dir)) in dofs.iter().enumerate() {
         let who = format!("node {node} {}", dir_label(dir));
         let a = dir.abs();

@@ -308,6 +308,14 @@ fn uff_nodes_that_map_to_no_sensor_are_an_error_naming_file_and_nodes() {
     let e = format!("{:#}", update_system_command_mapped(&system, &uff, &params, None, Some(&json), &cache).unwrap_err());
     assert!(e.contains("measured_no_units.uff") && e.contains("no measured DOF maps") && e.contains("node 101 at [53.0000, -2.0000, 126.0000] m (nearest sensor 'b3_x' at 136.063 m)") && e.contains("node 999"), "{e}");
     assert!(!json.exists(), "nothing is written on error");
+    // The CLI: non-zero exit, the same message, no panic.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rotorcms"))
+        .args(["update".as_ref(), system.as_os_str(), "--measured".as_ref(), uff.as_os_str(), "--params".as_ref(), params.as_os_str(), "--cache".as_ref(), cache.as_os_str()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && out.status.code() != Some(101), "{stderr}");
+    assert!(stderr.contains("measured_no_units.uff") && stderr.contains("node 101 at") && !stderr.contains("panicked"), "{stderr}");
     let e = format!("{:#}", correlate_system_command(&system, &uff, None, &cache).unwrap_err());
     assert!(e.contains("measured_no_units.uff") && e.contains("node 101"), "{e}");
     // The map file fixes the unit; a map naming an unknown sensor or DOF names the map file.

@@ -812,6 +812,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
                 if let Some(m) = &map {
                     return Err(crate::error::InputError::in_file(m, format!("--map applies to system models; {} is a part definition", model.display())).into());
                 }
+                keep_freed_memory();
                 let r = crate::updating::update_command(&model, &measured, &params, json.as_deref())?;
                 print!("{}", crate::updating::format_update(&r));
             }
@@ -866,7 +867,7 @@ pub fn write_mesh(mesh: &crate::mesh::Mesh, out: &Path) -> anyhow::Result<()> {
 /// Keep freed memory in the process for the rest of the run instead of returning it to the
 /// system (glibc: large blocks from the heap instead of their own mappings, and no trimming
 /// of the heap). For commands that allocate and free the same few hundred MB over and over:
-/// a system update's evaluations (matrices, factor, Lanczos basis, about 400 MB each) then
+/// a system or part update's evaluations (matrices, factor, Lanczos basis, about 400 MB each) then
 /// reuse pages instead of faulting in fresh zeroed ones, which took a quarter of the CPU time
 /// (default machine, 53 evaluations: system time 9.3 s -> 1.3 s; the peak resident memory
 /// grows from 1.35 to 1.9 GB). No effect on results; no-op off glibc.

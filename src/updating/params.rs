@@ -12,7 +12,9 @@ use std::path::Path;
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum ParamKind {
     /// A numeric field of the part definition, by dotted path ("tube.outer_diameter",
-    /// "segment[2].length", 1-based indices); the part is regenerated.
+    /// "segment[2].length", 1-based indices); the part is regenerated. Several fields tied to
+    /// one value are given comma-separated ("tube.inner_diameter, crown.inner_diameter": one
+    /// bore through all pieces); the first field's value is the start.
     Geometry {
         /// Field path, relative to the kind table (`[part]`) or to the definition root.
         path: String,
@@ -278,7 +280,16 @@ fn material_index(def: &PartDefinition, name: &str) -> Result<usize, InputError>
 /// The model's current value of a parameter.
 pub fn current_value(def: &PartDefinition, p: &Parameter) -> Result<f64, InputError> {
     let v = match &p.kind {
-        ParamKind::Geometry { path } => get_field(def, path)?,
+        ParamKind::Geometry { path } => {
+            // Several fields tied to one value ("tube.inner_diameter, crown.inner_diameter"):
+            // the first one's value is the parameter's.
+            let fields: Vec<&str> = path.split(',').map(str::trim).collect();
+            let v = get_field(def, fields[0])?;
+            for f in &fields[1..] {
+                get_field(def, f)?;
+            }
+            v
+        }
         ParamKind::YoungsModulus { material } => Some(def.materials[material_index(def, material)?].youngs_modulus),
         ParamKind::Density { material } => Some(def.materials[material_index(def, material)?].density),
         ParamKind::System { .. } => return Err(system_kind_error(def, p)),
@@ -293,7 +304,11 @@ pub fn apply(def: &PartDefinition, params: &[Parameter], values: &[f64]) -> Resu
     let mut d = def.clone();
     for (p, &x) in params.iter().zip(values) {
         match &p.kind {
-            ParamKind::Geometry { path } => d = set_field(&d, path, x)?,
+            ParamKind::Geometry { path } => {
+                for f in path.split(',').map(str::trim) {
+                    d = set_field(&d, f, x)?;
+                }
+            }
             ParamKind::YoungsModulus { material } => {
                 let i = material_index(&d, material)?;
                 d.materials[i].youngs_modulus = x;
@@ -349,6 +364,26 @@ density = 7850.0
         };
         let e = current_value(&d, &p).unwrap_err().to_string();
         assert!(e.contains("alu") && e.contains("steel"), "{e}");
+    }
+
+    #[test]
+    fn tied_fields_move_together() {
+        let d = parse_part_toml(TUBE, Path::new("t.toml")).unwrap();
+        let p = |path: &str| Parameter {
+            name: "tied".into(),
+            kind: ParamKind::Geometry { path: path.into() },
+            initial: None,
+            lower: None,
+            upper: None,
+            scale: Scale::Log,
+        };
+        let tied = p("outer_diameter, materials[1].density");
+        assert_eq!(current_value(&d, &tied).unwrap(), 0.05, "the first field gives the value");
+        let d2 = apply(&d, std::slice::from_ref(&tied), &[0.052]).unwrap();
+        assert_eq!(get_field(&d2, "outer_diameter").unwrap(), Some(0.052));
+        assert_eq!(d2.materials[0].density, 0.052);
+        let e = current_value(&d, &p("outer_diameter, tube.bogus")).unwrap_err().to_string();
+        assert!(e.contains("tube.bogus"), "{e}");
     }
 
     #[test]

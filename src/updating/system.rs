@@ -331,6 +331,29 @@ fn pair_modes(measured: &MeasuredModes, pairing: Pairing, mac_min: f64, window: 
     }
 }
 
+/// How measured modes are paired with system modes: by MAC when every mode has a shape
+/// (which then needs the sensors named), else by type, by order, or by nearest frequency.
+fn choose_pairing(measured: &MeasuredModes, have_sensors: bool) -> Result<Pairing, String> {
+    let n = measured.modes.len();
+    let with_shapes = measured.modes.iter().filter(|m| !m.shape.is_empty()).count();
+    if with_shapes != 0 && with_shapes != n {
+        return Err(format!("shapes: {with_shapes} of {n} modes have a shape; give one for every mode or none"));
+    }
+    if with_shapes > 0 && !have_sensors {
+        return Err("shapes are given without `sensors = [..]` naming the system sensors".into());
+    }
+    Ok(if with_shapes > 0 {
+        Pairing::Mac
+    } else if measured.modes.iter().any(|m| m.mode_type.is_some()) {
+        Pairing::Type
+    } else if measured.modes.iter().all(|m| m.order.is_some()) {
+        Pairing::Order
+    } else {
+        Pairing::Frequency
+    })
+}
+
+
 /// Modes at rest of a loaded model: frequencies, damping ratios (of the damped mode at speed
 /// zero with the largest share of each undamped mode), shapes at the sensor rows, types.
 /// Also returns the seconds of the assembly and of the modes at rest.
@@ -472,22 +495,7 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
         })?;
         sensor_rows.push(row);
     }
-    let with_shapes = measured.modes.iter().filter(|m| !m.shape.is_empty()).count();
-    if with_shapes != 0 && with_shapes != n_meas {
-        anyhow::bail!("measured shapes: {with_shapes} of {n_meas} modes have a shape; give one for every mode or none");
-    }
-    if with_shapes > 0 && sensors.is_empty() {
-        anyhow::bail!("measured shapes are given without `sensors = [..]` naming the system sensors");
-    }
-    let pairing = if with_shapes > 0 {
-        Pairing::Mac
-    } else if measured.modes.iter().any(|m| m.mode_type.is_some()) {
-        Pairing::Type
-    } else if measured.modes.iter().all(|m| m.order.is_some()) {
-        Pairing::Order
-    } else {
-        Pairing::Frequency
-    };
+    let pairing = choose_pairing(measured, !sensors.is_empty()).map_err(|m| anyhow::anyhow!("measured {m}"))?;
     let damping_weight = popts.damping_weight.unwrap_or(0.0);
     let prob = SysProblem {
         system,
@@ -761,23 +769,7 @@ pub fn correlate_system_command(system: &Path, measured_path: &Path, map: Option
         let have: Vec<&str> = model.sensors.iter().map(|x| x.name.as_str()).collect();
         rows.push(model.sensors.iter().find(|x| &x.name == s).map(|x| x.row.clone()).ok_or_else(|| InputError::in_file(measured_path, format!("sensor '{s}' is not a sensor of {} (it has {have:?})", system.display())))?);
     }
-    let n = measured.modes.len();
-    let with_shapes = measured.modes.iter().filter(|m| !m.shape.is_empty()).count();
-    if with_shapes != 0 && with_shapes != n {
-        return Err(InputError::in_file(measured_path, format!("{with_shapes} of {n} modes have a shape; give one for every mode or none")).into());
-    }
-    if with_shapes > 0 && sensors.is_empty() {
-        return Err(InputError::in_file(measured_path, "shapes are given without `sensors = [..]` naming the system sensors").into());
-    }
-    let pairing = if with_shapes > 0 {
-        Pairing::Mac
-    } else if measured.modes.iter().any(|m| m.mode_type.is_some()) {
-        Pairing::Type
-    } else if measured.modes.iter().all(|m| m.order.is_some()) {
-        Pairing::Order
-    } else {
-        Pairing::Frequency
-    };
+    let pairing = choose_pairing(&measured, !sensors.is_empty()).map_err(|m| InputError::in_file(measured_path, m))?;
     let sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), modes: Some(model.spec.analysis.modes), ..Default::default() };
     let e = evaluate_model(&model, &sopts, &rows, pairing == Pairing::Type, None)?.0;
     let (idx, macs) = pair_modes(&measured, pairing, 0.6, 0.3, system, &e)?;

@@ -796,9 +796,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             if crate::updating::system::is_system_file(&model)? {
                 print!("{}", crate::updating::system::correlate_system_command(&model, &measured, map.as_deref(), &cache)?);
             } else {
-                if let Some(m) = &map {
-                    return Err(crate::error::InputError::in_file(m, format!("--map applies to system models; {} is a part definition", model.display())).into());
-                }
+                refuse_map_for_part(map.as_deref(), &model)?;
                 print!("{}", crate::updating::correlate_command(&model, &measured)?);
             }
             Ok(())
@@ -809,9 +807,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
                 let r = crate::updating::system::update_system_command_mapped(&model, &measured, &params, map.as_deref(), json.as_deref(), &cache)?;
                 print!("{}", crate::updating::system::format_system_update(&r));
             } else {
-                if let Some(m) = &map {
-                    return Err(crate::error::InputError::in_file(m, format!("--map applies to system models; {} is a part definition", model.display())).into());
-                }
+                refuse_map_for_part(map.as_deref(), &model)?;
                 keep_freed_memory();
                 let r = crate::updating::update_command(&model, &measured, &params, json.as_deref())?;
                 print!("{}", crate::updating::format_update(&r));
@@ -862,6 +858,14 @@ pub fn write_mesh(mesh: &crate::mesh::Mesh, out: &Path) -> anyhow::Result<()> {
         }
     }
     .map_err(|e| anyhow::anyhow!("writing {}: {e}", out.display()))
+}
+
+/// `--map` (measured DOFs to system sensors) has no meaning for a part model: refuse it.
+fn refuse_map_for_part(map: Option<&Path>, model: &Path) -> Result<(), crate::error::InputError> {
+    match map {
+        Some(m) => Err(crate::error::InputError::in_file(m, format!("--map applies to system models; {} is a part definition", model.display()))),
+        None => Ok(()),
+    }
 }
 
 /// Keep freed memory in the process for the rest of the run instead of returning it to the

@@ -40,6 +40,41 @@ fn cost(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|x| x * x).sum::<f64>()
 }
 
+/// Forward-difference Jacobian (rows: residuals, columns: parameters) of `eval` at `z` with
+/// residuals `r`, one column per parameter evaluated in parallel. The step `h` goes inward at
+/// an upper bound; a step whose evaluation fails (e.g. two modes mix and one is no longer
+/// paired) is retried on the other side before the error is returned. `names` name the
+/// parameters in that error.
+pub fn fd_jacobian<E>(z: &[f64], r: &[f64], zl: &[f64], zu: &[f64], h: f64, names: &[&str], eval: E) -> anyhow::Result<Vec<Vec<f64>>>
+where
+    E: Fn(&[f64]) -> anyhow::Result<Vec<f64>> + Sync,
+{
+    use rayon::prelude::*;
+    let cols: Vec<anyhow::Result<Vec<f64>>> = (0..z.len())
+        .into_par_iter()
+        .map(|j| {
+            let mut h = if z[j] + h > zu[j] { -h } else { h };
+            let mut zp = z.to_vec();
+            zp[j] += h;
+            let rp = match eval(&zp) {
+                Ok(rp) => rp,
+                Err(first) => {
+                    h = -h;
+                    zp[j] = z[j] + h;
+                    if zp[j] < zl[j] || zp[j] > zu[j] {
+                        return Err(first);
+                    }
+                    eval(&zp).map_err(|e| first.context(format!("finite-difference step of parameter '{}' failed on both sides: {e:#}", names[j])))?
+                }
+            };
+            anyhow::ensure!(rp.len() == r.len(), "residual count changed");
+            Ok(rp.iter().zip(r).map(|(a, b)| (a - b) / h).collect())
+        })
+        .collect();
+    let cols: Vec<Vec<f64>> = cols.into_iter().collect::<anyhow::Result<_>>()?;
+    Ok((0..r.len()).map(|i| cols.iter().map(|c| c[i]).collect()).collect())
+}
+
 /// Minimize 0.5 |r(z)|^2 subject to zl <= z <= zu (steps projected onto the box).
 /// `f` evaluates residuals (an error counts as a rejected step), `jac(z, r)` the Jacobian
 /// rows, `record(iteration, z, cost, r, lambda)` is called at the start and per accepted step.

@@ -20,7 +20,6 @@ use crate::mesh::generators::{PartDefinition, generate, read_part_toml};
 use crate::modal::{ModalRequest, run_modal};
 use anyhow::Context;
 use pairing::{ModelMode, Target, collapse, pair, targets};
-use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write;
 use std::path::Path;
@@ -294,8 +293,7 @@ pub fn update_part(def: &PartDefinition, measured: &MeasuredModes, params: &[Par
             Some(v) => v,
             None => current_value(def, p)?,
         };
-        let l = p.lower.unwrap_or(if p.scale == Scale::Log { x * 1e-6 } else { f64::NEG_INFINITY });
-        let u = p.upper.unwrap_or(if p.scale == Scale::Log { x * 1e6 } else { f64::INFINITY });
+        let (l, u) = p.bounds(x);
         if !(x >= l && x <= u) {
             anyhow::bail!("parameter '{}': initial value {x} outside [{l}, {u}]", p.name);
         }
@@ -335,36 +333,8 @@ pub fn update_part(def: &PartDefinition, measured: &MeasuredModes, params: &[Par
     let err_before = freq_errors_pct(&prob, &e0)?;
     log(format!("start: rms {:.3} %, max {:.3} %", rms(&err_before), max_abs(&err_before)));
 
-    let jac = |z: &[f64], r: &[f64]| -> anyhow::Result<Vec<Vec<f64>>> {
-        // One column per parameter, all columns in parallel; step inward at an upper bound.
-        let cols: Vec<anyhow::Result<Vec<f64>>> = (0..z.len())
-            .into_par_iter()
-            .map(|j| {
-                let mut h = opts.fd_step;
-                if z[j] + h > zu[j] {
-                    h = -h;
-                }
-                let mut zp = z.to_vec();
-                zp[j] += h;
-                // A step that loses a paired mode (e.g. two modes mix and one is no longer
-                // typed) is retried on the other side before the update gives up.
-                let rp = match prob.eval_z(&zp) {
-                    Ok((rp, _)) => rp,
-                    Err(first) => {
-                        h = -h;
-                        zp[j] = z[j] + h;
-                        if zp[j] < zl[j] || zp[j] > zu[j] {
-                            return Err(first);
-                        }
-                        prob.eval_z(&zp).map_err(|e| first.context(format!("finite-difference step of parameter '{}' failed on both sides: {e:#}", params[j].name)))?.0
-                    }
-                };
-                Ok(rp.iter().zip(r).map(|(a, b)| (a - b) / h).collect())
-            })
-            .collect();
-        let cols: Vec<Vec<f64>> = cols.into_iter().collect::<anyhow::Result<_>>()?;
-        Ok((0..r.len()).map(|i| cols.iter().map(|c| c[i]).collect()).collect())
-    };
+    let names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
+    let jac = |z: &[f64], r: &[f64]| lm::fd_jacobian(z, r, &zl, &zu, opts.fd_step, &names, |zp| prob.eval_z(zp).map(|(r, _)| r));
 
     let mut history = Vec::new();
     let outcome = lm::minimize(
@@ -402,28 +372,8 @@ pub fn update_part(def: &PartDefinition, measured: &MeasuredModes, params: &[Par
     };
     let ident = lm::identifiability(&j_final, &r_final, opts.correlation_limit);
 
-    let mut parameters = Vec::new();
-    for (k, p) in params.iter().enumerate() {
-        let x = x_final[k];
-        let dxdz = match p.scale {
-            Scale::Log => x,
-            Scale::Linear => x0[k].abs(),
-        };
-        let tol = 1e-9 * x.abs().max(1e-300);
-        parameters.push(ParameterResult {
-            name: p.name.clone(),
-            initial: x0[k],
-            r#final: x,
-            std: ident.std_z[k].map(|s| s * dxdz),
-            unit: p.unit().to_string(),
-            at_bound: (x - prob.lo[k]).abs() <= tol || (x - prob.hi[k]).abs() <= tol,
-        });
-    }
-    let correlated = ident
-        .correlated
-        .iter()
-        .map(|&(a, b, c)| CorrelatedPair { a: params[a].name.clone(), b: params[b].name.clone(), correlation: c })
-        .collect();
+    let parameters = parameter_results(params, &x0, &x_final, &prob.lo, &prob.hi, &ident);
+    let correlated = correlated_pairs(params, &ident);
     let pairs = prob
         .targets
         .iter()
@@ -471,6 +421,36 @@ pub fn update_part(def: &PartDefinition, measured: &MeasuredModes, params: &[Par
         correlation: ident.correlation,
         correlated,
     })
+}
+
+/// The parameters' results: final values, standard deviations back from the scaled
+/// parameters (d x / d z of the scale), and whether a bound holds them.
+pub(crate) fn parameter_results(params: &[Parameter], x0: &[f64], x_final: &[f64], lo: &[f64], hi: &[f64], ident: &lm::Identifiability) -> Vec<ParameterResult> {
+    params
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let x = x_final[k];
+            let dxdz = match p.scale {
+                Scale::Log => x,
+                Scale::Linear => x0[k].abs(),
+            };
+            let tol = 1e-9 * x.abs().max(1e-300);
+            ParameterResult {
+                name: p.name.clone(),
+                initial: x0[k],
+                r#final: x,
+                std: ident.std_z[k].map(|s| s * dxdz),
+                unit: p.unit().to_string(),
+                at_bound: (x - lo[k]).abs() <= tol || (x - hi[k]).abs() <= tol,
+            }
+        })
+        .collect()
+}
+
+/// The parameter pairs the identifiability analysis flagged, by name.
+pub(crate) fn correlated_pairs(params: &[Parameter], ident: &lm::Identifiability) -> Vec<CorrelatedPair> {
+    ident.correlated.iter().map(|&(a, b, c)| CorrelatedPair { a: params[a].name.clone(), b: params[b].name.clone(), correlation: c }).collect()
 }
 
 /// Human-readable summary of an update.

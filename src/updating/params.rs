@@ -76,6 +76,14 @@ pub struct Parameter {
 }
 
 impl Parameter {
+    /// Bounds (lower, upper) around the start value `x`: the given ones, else six decades
+    /// either side on log scale and none on linear scale.
+    pub fn bounds(&self, x: f64) -> (f64, f64) {
+        let l = self.lower.unwrap_or(if self.scale == Scale::Log { x * 1e-6 } else { f64::NEG_INFINITY });
+        let u = self.upper.unwrap_or(if self.scale == Scale::Log { x * 1e6 } else { f64::INFINITY });
+        (l, u)
+    }
+
     /// SI unit of the parameter value.
     pub fn unit(&self) -> &'static str {
         match self.kind {

@@ -11,7 +11,7 @@
 use super::lm;
 use super::params::{ParamKind, Parameter, ParamsOptions, Scale};
 use super::sensor_map::{SensorMapping, ShapeSource};
-use super::{CorrelatedPair, IterationRecord, PairResult, ParameterResult, UpdateResult, max_abs, rms};
+use super::{IterationRecord, PairResult, UpdateResult, max_abs, rms};
 use crate::ema::MeasuredModes;
 use crate::error::InputError;
 use crate::study::ParamValue;
@@ -444,8 +444,7 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
                 as_num(&v).ok_or_else(|| pfile(k, p, format!("path '{path}' is not a number (an array field needs an index FIELD[i], or factor = true)")))?
             }
         };
-        let l = p.lower.unwrap_or(if p.scale == Scale::Log { x * 1e-6 } else { f64::NEG_INFINITY });
-        let u = p.upper.unwrap_or(if p.scale == Scale::Log { x * 1e6 } else { f64::INFINITY });
+        let (l, u) = p.bounds(x);
         if x == 0.0 {
             return Err(pfile(k, p, "start value 0 cannot be scaled: give a nonzero `initial`".into()));
         }
@@ -547,24 +546,8 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
     log(format!("pairing by {:?}; evaluating the start", pairing));
     let (r0, e0) = prob.eval_z(&z_start)?;
     let opts_fd = popts.fd_step.unwrap_or(1e-3);
-    let jac = |z: &[f64], r: &[f64]| -> anyhow::Result<Vec<Vec<f64>>> {
-        let cols: Vec<anyhow::Result<Vec<f64>>> = (0..z.len())
-            .into_par_iter()
-            .map(|j| {
-                let mut h = opts_fd;
-                if z[j] + h > zu[j] {
-                    h = -h;
-                }
-                let mut zp = z.to_vec();
-                zp[j] += h;
-                let (rp, _) = prob.eval_z(&zp)?;
-                anyhow::ensure!(rp.len() == r.len(), "residual count changed");
-                Ok(rp.iter().zip(r).map(|(a, b)| (a - b) / h).collect())
-            })
-            .collect();
-        let cols: Vec<Vec<f64>> = cols.into_iter().collect::<anyhow::Result<_>>()?;
-        Ok((0..r.len()).map(|i| cols.iter().map(|c| c[i]).collect()).collect())
-    };
+    let names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
+    let jac = |z: &[f64], r: &[f64]| lm::fd_jacobian(z, r, &zl, &zu, opts_fd, &names, |zp| prob.eval_z(zp).map(|(r, _)| r));
     let mut history = Vec::new();
     let outcome = lm::minimize(
         &z_start,
@@ -593,23 +576,7 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
     let meas = &measured.modes;
     let err = |e: &Eval, idx: &[usize]| -> Vec<f64> { meas.iter().zip(idx).map(|(m, &j)| 100.0 * (e.freqs[j] - m.frequency_hz) / m.frequency_hz).collect() };
     let (eb, ea) = (err(&e0, &idx_before), err(&e_final, &idx_after));
-    let mut parameters = Vec::new();
-    for (k, p) in params.iter().enumerate() {
-        let x = x_final[k];
-        let dxdz = match p.scale {
-            Scale::Log => x,
-            Scale::Linear => x0[k].abs(),
-        };
-        let tol = 1e-9 * x.abs().max(1e-300);
-        parameters.push(ParameterResult {
-            name: p.name.clone(),
-            initial: x0[k],
-            r#final: x,
-            std: ident.std_z[k].map(|s| s * dxdz),
-            unit: p.unit().to_string(),
-            at_bound: (x - lo[k]).abs() <= tol || (x - hi[k]).abs() <= tol,
-        });
-    }
+    let parameters = super::parameter_results(params, &x0, &x_final, &lo, &hi, &ident);
     let pairs = meas
         .iter()
         .enumerate()
@@ -640,7 +607,7 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
         .collect();
     let mut rows: Vec<String> = meas.iter().map(|m| format!("f {:.3} Hz", m.frequency_hz)).collect();
     rows.extend(prob.damped_rows().into_iter().map(|i| format!("zeta at {:.3} Hz", meas[i].frequency_hz)));
-    let correlated = ident.correlated.iter().map(|&(a, b, c)| CorrelatedPair { a: params[a].name.clone(), b: params[b].name.clone(), correlation: c }).collect();
+    let correlated = super::correlated_pairs(params, &ident);
     let evaluations = prob.evaluations.load(Ordering::Relaxed);
     let eval_s = prob.eval_seconds.lock().map(|s| *s).unwrap_or(f64::NAN);
     let base = UpdateResult {

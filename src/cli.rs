@@ -169,6 +169,9 @@ pub enum Command {
         /// Write gap.png and ranking.png into this directory.
         #[arg(long)]
         plots: Option<PathBuf>,
+        /// Cache directory of superelements (system models).
+        #[arg(long, default_value = "reductions/cache")]
+        cache: PathBuf,
     },
     /// Withheld-effect benchmark of the part-level diagnosis.
     DiagnoseBench {
@@ -181,6 +184,13 @@ pub enum Command {
         /// Write the cases and the confusion matrix as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Benchmark the system-level diagnosis at rest on this system file instead (truth:
+        /// its parts reduced with 1.5 x the cut-off, one drawn connector effect or none).
+        #[arg(long)]
+        system: Option<PathBuf>,
+        /// Cache directory of superelements (with --system).
+        #[arg(long, default_value = "reductions/cache")]
+        cache: PathBuf,
     },
     /// Modes at rest of a system (connectors linearized at their working points), with
     /// types and energy shares.
@@ -817,7 +827,17 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Diagnose { model, measured, effects, noise_pct, json, plots } => {
+        Command::Diagnose { model, measured, effects, noise_pct, json, plots, cache } if model.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) && model.is_file() && crate::updating::system::is_system_file(&model)? => {
+            let _ = plots;
+            keep_freed_memory();
+            let d = crate::diagnosis::system::diagnose_system_command(&model, &measured, effects.as_deref(), noise_pct, json.as_deref(), &cache)?;
+            print!("{}", crate::diagnosis::system::format_system_diagnosis(&d));
+            if let Some(p) = json {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
+        Command::Diagnose { model, measured, effects, noise_pct, json, plots, .. } => {
             let d = crate::diagnosis::diagnose_command(&model, &measured, effects.as_deref(), noise_pct, json.as_deref(), plots.as_deref())?;
             print!("{}", crate::diagnosis::format_diagnosis(&d));
             if let Some(p) = json {
@@ -825,7 +845,13 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::DiagnoseBench { cases, seed, json } => {
+        Command::DiagnoseBench { cases, seed, json, system: Some(system), cache } => {
+            keep_freed_memory();
+            let b = crate::diagnosis::system_bench::system_bench_command(&system, &cache, cases, seed, json.as_deref())?;
+            print!("{}", crate::diagnosis::system_bench::format_system_bench(&b));
+            Ok(())
+        }
+        Command::DiagnoseBench { cases, seed, json, .. } => {
             let b = crate::diagnosis::bench::bench_command(cases, seed, json.as_deref())?;
             print!("{}", crate::diagnosis::bench::format_bench(&b));
             Ok(())

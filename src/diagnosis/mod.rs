@@ -14,6 +14,8 @@ pub mod fit;
 pub mod gap;
 pub mod plots;
 pub mod ranking;
+pub mod system;
+pub mod system_bench;
 
 pub use effects::{ALL_EFFECTS, EffectKind, PartContext};
 
@@ -600,6 +602,9 @@ pub fn diagnose_command(model: &Path, measured: &Path, effects: Option<&str>, no
     }
     let meas = crate::updating::read_measurement(measured)?;
     let d = match ext.as_str() {
+        "toml" if crate::updating::system::is_system_file(model)? => {
+            return Err(crate::error::InputError::in_file(model, "a system file is diagnosed by `diagnose_system_command` (the CLI dispatches it)").into());
+        }
         "toml" => {
             let def = read_part_toml(model)?;
             diagnose(&def, &meas, &opts)?

@@ -110,6 +110,8 @@ struct SysProblem<'a> {
     base: toml::Table,
     meshes: Vec<MeshBase>,
     paths: Vec<(String, FieldPath, bool)>,
+    /// Further fields tied to a parameter (comma-separated paths): (parameter index, field).
+    tied: Vec<(usize, (String, FieldPath, bool))>,
     params: &'a [Parameter],
     nominal: SystemModel,
     sopts: SystemOptions,
@@ -189,6 +191,17 @@ fn modal_mac(a: &[f64], b: &[f64]) -> f64 {
     if aa > 0.0 && bb > 0.0 { ab * ab / (aa * bb) } else { 0.0 }
 }
 
+/// The system text with parameter values `x` on their fields and on the fields tied to them.
+fn tied_text(base: &toml::Table, paths: &[(String, FieldPath, bool)], tied: &[(usize, (String, FieldPath, bool))], x: &[f64], meshes: &[MeshBase], cache_dir: &Path) -> anyhow::Result<String> {
+    let mut all = paths.to_vec();
+    let mut values: Vec<ParamValue> = x.iter().map(|&v| ParamValue::Num(v)).collect();
+    for (k, p) in tied {
+        all.push(p.clone());
+        values.push(ParamValue::Num(x[*k]));
+    }
+    apply::variant_text(base, &all, &values, meshes, Some(&crate::study::parts_dir(cache_dir)))
+}
+
 impl SysProblem<'_> {
     fn to_x(&self, z: &[f64]) -> Vec<f64> {
         super::params::from_scaled(self.params, &self.x0, z)
@@ -200,8 +213,7 @@ impl SysProblem<'_> {
 
     /// The system text at parameter values `x`.
     fn text(&self, x: &[f64]) -> anyhow::Result<String> {
-        let values: Vec<ParamValue> = x.iter().map(|&v| ParamValue::Num(v)).collect();
-        apply::variant_text(&self.base, &self.paths, &values, &self.meshes, Some(&crate::study::parts_dir(self.cache_dir)))
+        tied_text(&self.base, &self.paths, &self.tied, x, &self.meshes, self.cache_dir)
     }
 
     fn load(&self, x: &[f64]) -> anyhow::Result<SystemModel> {
@@ -416,12 +428,27 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
     let pfile = |k: usize, p: &Parameter, m: String| -> anyhow::Error { InputError::in_file(params_file, format!("parameter {} '{}': {m}", k + 1, p.name)).into() };
     // Paths.
     let mut paths = Vec::new();
+    let mut tied = Vec::new();
     for (k, p) in params.iter().enumerate() {
         let ParamKind::System { path, factor } = &p.kind else {
             return Err(pfile(k, p, format!("{}: a system file takes kind = \"system\" with a study path (e.g. path = \"connector.hand_arm.stiffness[0]\", or \"part.NAME.mesh.KEY\" for a part's geometry)", system.display())));
         };
-        let fp = apply::parse_path(path).map_err(|m| pfile(k, p, format!("path '{path}': {m}")))?;
-        paths.push((path.clone(), fp, *factor));
+        // Comma-separated paths: one value on several fields (e.g. all tables of a bearing).
+        let pieces: Vec<&str> = path.split(',').map(str::trim).collect();
+        if pieces.iter().any(|q| q.is_empty()) {
+            return Err(pfile(k, p, format!("path '{path}': an empty field in the comma-separated list")));
+        }
+        for (q, piece) in pieces.iter().enumerate() {
+            let fp = apply::parse_path(piece).map_err(|m| pfile(k, p, format!("path '{piece}': {m}")))?;
+            if pieces.len() > 1 && fp.is_mesh {
+                return Err(pfile(k, p, format!("path '{piece}': part geometry (part.NAME.mesh.*) cannot be tied to other fields")));
+            }
+            if q == 0 {
+                paths.push((piece.to_string(), fp, *factor));
+            } else {
+                tied.push((k, (piece.to_string(), fp, *factor)));
+            }
+        }
     }
     let text = std::fs::read_to_string(system).map_err(|e| InputError::in_file(system, format!("cannot read: {e}")))?;
     let base: toml::Table = toml::from_str(&text).map_err(|e| InputError::in_file(system, e.message().trim().to_string()))?;
@@ -467,8 +494,7 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
     let mut sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), variant: popts.variant.clone(), without: popts.without.clone(), stress_stiffening: None, modes: popts.modes };
     // The nominal model (parts from the cache) and the sensors of the measured shapes.
     let nominal_text = {
-        let values: Vec<ParamValue> = x0.iter().map(|&v| ParamValue::Num(v)).collect();
-        apply::variant_text(&base, &paths, &values, &meshes, Some(&crate::study::parts_dir(cache_dir))).map_err(|e| InputError::in_file(params_file, format!("{e:#}")))?
+        tied_text(&base, &paths, &tied, &x0, &meshes, cache_dir).map_err(|e| InputError::in_file(params_file, format!("{e:#}")))?
     };
     log("loading the nominal system".into());
     let nominal = SystemModel::from_str(&nominal_text, system, cache_dir, sopts.variant.as_deref(), &|_| {})?;
@@ -502,6 +528,7 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
         base,
         meshes,
         paths,
+        tied,
         params,
         nominal,
         sopts,

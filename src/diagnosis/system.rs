@@ -242,6 +242,8 @@ pub struct SystemDiagnosis {
     pub nominal_chi2: f64,
     /// Threshold below which the nominal gap is noise.
     pub no_effect_threshold: f64,
+    /// What was left out or assumed.
+    pub notes: Vec<String>,
     /// Model evaluations.
     pub evaluations: usize,
     /// Wall time (s).
@@ -295,6 +297,25 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
         if opts.verbose {
             eprintln!("diagnose: {s}");
         }
+    };
+    // Measured modes that pair with no mode of the nominal machine (a mode the sensors barely
+    // see) are left out with a note instead of stopping the diagnosis.
+    let mut notes = Vec::new();
+    let kept_measured;
+    let measured = match source {
+        ShapeSource::Sensors(sensors) if !sensors.is_empty() && measured.modes.iter().all(|m| !m.shape.is_empty()) => {
+            let ok = crate::updating::system::mac_pairable(system, cache_dir, measured, sensors, Some(&variant))?;
+            let dropped: Vec<String> = measured.modes.iter().zip(&ok).filter(|(_, k)| !**k).map(|(m, _)| format!("{:.3} Hz", m.frequency_hz)).collect();
+            if !dropped.is_empty() {
+                notes.push(format!("measured modes left out (no nominal mode within 30 % has MAC >= 0.6 at the sensors): {}", dropped.join(", ")));
+            }
+            kept_measured = MeasuredModes { modes: measured.modes.iter().zip(&ok).filter(|(_, k)| **k).map(|(m, _)| m.clone()).collect(), ..measured.clone() };
+            if kept_measured.modes.is_empty() {
+                return Err(anyhow::anyhow!("no measured mode pairs with a mode of {} at rest", system.display()));
+            }
+            &kept_measured
+        }
+        _ => measured,
     };
     // The nominal gap first (no iteration): a gap within the noise needs no candidate fits.
     let nominal = fit(system, measured, source, cache_dir, &[&cands[0]], &variant, 0)?;
@@ -387,6 +408,7 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
         residuals: n,
         nominal_chi2: chi_nom,
         no_effect_threshold: threshold,
+        notes,
         evaluations,
         elapsed_s: t0.elapsed().as_secs_f64(),
     })
@@ -414,6 +436,9 @@ pub fn format_system_diagnosis(d: &SystemDiagnosis) -> String {
     for r in d.ranking.iter().take(8) {
         let name = if r.effects.is_empty() { "(nominal)".to_string() } else { r.effects.join(" + ") };
         let _ = writeln!(s, "  {:>10.2}  {:>10.1}  {:>7.3} %  {name}", r.score, r.chi2, r.gap_after.frequency_rms_pct);
+    }
+    for n in &d.notes {
+        let _ = writeln!(s, "note: {n}");
     }
     let _ = writeln!(s, "{} evaluations, {:.1} s", d.evaluations, d.elapsed_s);
     s

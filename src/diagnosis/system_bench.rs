@@ -125,13 +125,19 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
         return Err(InputError::in_file(system, "no [[sensor]]: nothing to measure").into());
     }
     let n_modes = base.get("analysis").and_then(|a| a.get("modes")).and_then(|v| v.as_integer()).unwrap_or(30) as usize;
+    // The band the model is built for ([analysis] f_max_hz): above it the reduction is not
+    // converged and a test campaign for this model would not look.
+    let f_max = base.get("analysis").and_then(|a| a.get("f_max_hz")).and_then(|v| v.as_float()).unwrap_or(f64::INFINITY);
     let work = cache_dir.join("bench_system");
     log(format!("truth model: recipes with 1.5 x cut-off in {}", work.display()));
     let truth0 = truth_base(&base, system, &work.join("recipes"))?;
     // Effect classes equally likely (none, bearing, housing, chuck, hand-arm); a bearing case
     // draws which bearing.
     let mut classes: Vec<Vec<usize>> = Vec::new();
-    for e in ALL_SYSTEM_EFFECTS {
+    // The chuck is left out of the draw: at rest it is closed and sticking, and even a tenth of
+    // its contact stiffness moves no mode below 400 Hz by 0.01 % (checked: factors 0.17-5.5
+    // gave the nominal gap unchanged), so there is nothing for a test at rest to see.
+    for e in ALL_SYSTEM_EFFECTS.into_iter().filter(|e| *e != super::system::SystemEffect::ChuckStiffness) {
         let members: Vec<usize> = cands.iter().enumerate().filter(|(_, c)| c.effect == e).map(|(i, _)| i).collect();
         if !members.is_empty() {
             classes.push(members);
@@ -146,10 +152,9 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
             let m = &classes[k - 1];
             &cands[m[((rng.uniform() * m.len() as f64) as usize).min(m.len() - 1)]]
         });
-        let factor = truth.map_or(1.0, |c| {
-            // Log-uniform sizes well inside the prior: softer or stiffer by 1.4-2.5x (the
-            // chuck, near rigid, by 4-10x).
-            let (a, b) = if c.effect == super::system::SystemEffect::ChuckStiffness { (4.0f64, 10.0f64) } else { (1.4f64, 2.5f64) };
+        let factor = truth.map_or(1.0, |_| {
+            // Log-uniform sizes well inside the prior: softer or stiffer by 1.4-2.5x.
+            let (a, b) = (1.4f64, 2.5f64);
             let f = (a.ln() + (b.ln() - a.ln()) * rng.uniform()).exp();
             if rng.uniform() < 0.5 { 1.0 / f } else { f }
         });
@@ -164,8 +169,8 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
         let raw_path = work.join(format!("case_{case}_all.toml"));
         crate::atomic_write::write_atomic(&raw_path, raw.as_bytes())?;
         let m = read_measurement(&raw_path)?;
-        // What a test sees: lightly damped modes (< 5 %) above 20 Hz whose shape at the
-        // sensors is at least 5 % of the best seen one.
+        // What a test sees: lightly damped modes (< 5 %) from 20 Hz to f_max whose shape at
+        // the sensors is at least 5 % of the best seen one.
         let norm = |s: &[num_complex::Complex64]| s.iter().map(|v| v.norm_sqr()).sum::<f64>().sqrt();
         let best = m.modes.modes.iter().map(|md| norm(&md.shape)).fold(0.0, f64::max);
         let gains: Vec<f64> = sensors.iter().map(|_| 1.0 + CALIBRATION * rng.normal()).collect();
@@ -173,7 +178,7 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
         let mut used = 0;
         for md in &m.modes.modes {
             let z = md.damping_ratio.unwrap_or(0.0);
-            if md.frequency_hz < 20.0 || z > 0.05 || norm(&md.shape) < 0.05 * best {
+            if md.frequency_hz < 20.0 || md.frequency_hz > f_max || z > 0.05 || norm(&md.shape) < 0.05 * best {
                 continue;
             }
             used += 1;

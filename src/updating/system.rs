@@ -281,30 +281,7 @@ fn pair_modes(measured: &MeasuredModes, pairing: Pairing, mac_min: f64, window: 
     let who = |i: usize| format!("measured mode {} ({:.3} Hz)", i + 1, meas[i].frequency_hz);
     match pairing {
         Pairing::Mac => {
-            let mut cand = Vec::new();
-            for (i, m) in meas.iter().enumerate() {
-                let s: Vec<f64> = m.shape.iter().map(|z| z.re).collect();
-                for &j in &elastic {
-                    let df = (e.freqs[j] / m.frequency_hz - 1.0).abs();
-                    let mac = modal_mac(&s, &e.shapes[j]);
-                    if df <= window && mac >= mac_min {
-                        // Shape and frequency both count: (1 - MAC) + |df| / window.
-                        cand.push(((1.0 - mac) + df / window, mac, i, j));
-                    }
-                }
-            }
-            cand.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let mut out = vec![usize::MAX; meas.len()];
-            let mut macs = vec![None; meas.len()];
-            let mut used = vec![false; e.freqs.len()];
-            for (_, mac, i, j) in cand {
-                if out[i] != usize::MAX || used[j] {
-                    continue;
-                }
-                out[i] = j;
-                macs[i] = Some(mac);
-                used[j] = true;
-            }
+            let (out, macs) = mac_assign(measured, mac_min, window, &elastic, e);
             if let Some(i) = out.iter().position(|&j| j == usize::MAX) {
                 anyhow::bail!(
                     "{}: no model mode within {:.0} % in frequency has MAC >= {} at the sensors (the {} system modes reach {:.1} Hz; raise [options] modes, frequency_window or lower mac_min)",
@@ -341,6 +318,55 @@ fn pair_modes(measured: &MeasuredModes, pairing: Pairing, mac_min: f64, window: 
             Ok((idx.iter().map(|&k| elastic[k]).collect(), vec![None; meas.len()]))
         }
     }
+}
+
+/// Greedy MAC pairing: best (1 - MAC) + |df| / window first; `usize::MAX` where a measured
+/// mode finds no model mode with MAC >= `mac_min` within the window.
+fn mac_assign(measured: &MeasuredModes, mac_min: f64, window: f64, elastic: &[usize], e: &Eval) -> (Vec<usize>, Vec<Option<f64>>) {
+    let meas = &measured.modes;
+    let mut cand = Vec::new();
+    for (i, m) in meas.iter().enumerate() {
+        let s: Vec<f64> = m.shape.iter().map(|z| z.re).collect();
+        for &j in elastic {
+            let df = (e.freqs[j] / m.frequency_hz - 1.0).abs();
+            let mac = modal_mac(&s, &e.shapes[j]);
+            if df <= window && mac >= mac_min {
+                // Shape and frequency both count: (1 - MAC) + |df| / window.
+                cand.push(((1.0 - mac) + df / window, mac, i, j));
+            }
+        }
+    }
+    cand.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out = vec![usize::MAX; meas.len()];
+    let mut macs = vec![None; meas.len()];
+    let mut used = vec![false; e.freqs.len()];
+    for (_, mac, i, j) in cand {
+        if out[i] != usize::MAX || used[j] {
+            continue;
+        }
+        out[i] = j;
+        macs[i] = Some(mac);
+        used[j] = true;
+    }
+    (out, macs)
+}
+
+/// Which measured modes (shapes at the named `sensors`) pair by MAC (>= 0.6 within 30 % in
+/// frequency, the update's defaults) with a mode at rest of the system file as it is: a mode
+/// the sensors barely see may find none, and a diagnosis then leaves it out.
+pub fn mac_pairable(system: &Path, cache_dir: &Path, measured: &MeasuredModes, sensors: &[String], variant: Option<&str>) -> anyhow::Result<Vec<bool>> {
+    let text = std::fs::read_to_string(system).map_err(|e| InputError::in_file(system, format!("cannot read: {e}")))?;
+    let model = SystemModel::from_str(&text, system, cache_dir, variant, &|_| {})?;
+    let rows: Vec<Vec<(usize, f64)>> = sensors
+        .iter()
+        .map(|s| model.sensors.iter().find(|x| &x.name == s).map(|x| x.row.clone()).ok_or_else(|| InputError::Entity(format!("sensor '{s}' is not a sensor of {}", system.display()))))
+        .collect::<Result<_, _>>()?;
+    let sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), variant: variant.map(str::to_string), modes: Some(model.spec.analysis.modes), ..Default::default() };
+    let (e, _) = evaluate_model(&model, &sopts, &rows, false, None)?;
+    let fmax = e.freqs.iter().cloned().fold(0.0, f64::max);
+    let elastic: Vec<usize> = (0..e.freqs.len()).filter(|&j| e.freqs[j] > 1e-3 * fmax.max(1.0) && e.freqs[j] > 0.01).collect();
+    let (out, _) = mac_assign(measured, 0.6, 0.3, &elastic, &e);
+    Ok(out.iter().map(|&j| j != usize::MAX).collect())
 }
 
 /// How measured modes are paired with system modes: by MAC when every mode has a shape

@@ -38,6 +38,11 @@ pub struct NewtonOptions {
     pub max_iter_per_factor: usize,
     /// Refactorize at the start of the next step when a step needed more iterations than this.
     pub slow_step_iterations: usize,
+    /// Damped Newton: after a fresh factorization, halve the correction until the natural
+    /// monotonicity test `|S^-1 r(x + a d)| <= (1 - a/4) |d|` holds (Deuflhard), down to
+    /// `a = 1/32`. For piecewise smooth residuals (contact) whose full Newton steps cycle
+    /// between active sets; off by default.
+    pub line_search: bool,
 }
 
 impl Default for NewtonOptions {
@@ -50,6 +55,7 @@ impl Default for NewtonOptions {
             theta_max: 0.1,
             max_iter_per_factor: 8,
             slow_step_iterations: 3,
+            line_search: false,
         }
     }
 }
@@ -135,6 +141,8 @@ pub struct Stats {
     pub failed_attempts: usize,
     /// Step cuts (halvings).
     pub step_cuts: usize,
+    /// Halvings of a Newton correction by the line search (`NewtonOptions::line_search`).
+    pub line_search_cuts: usize,
     /// Newton iterations (linear solves) over all attempts.
     pub newton_iterations: usize,
     /// Residual evaluations.
@@ -458,37 +466,58 @@ impl Integrator {
             residual_norm: max_abs(r),
         };
 
-        for k in 0..nopt.max_iter {
-            let st = &self.state;
-            problem.compose(&st.q, &delta, &mut q1);
+        // Residual at the unknowns (delta, v1, qdd1): the equilibrium point of the form.
+        let eval = |problem: &mut P, st: &State, delta: &[f64], v1: &[f64], qdd1: &[f64], q1: &mut [f64], qe: &mut [f64], ve: &mut [f64], ae: &mut [f64], r: &mut [f64]| -> f64 {
+            problem.compose(&st.q, delta, q1);
             let te;
             if ab {
                 te = t1;
-                qe.copy_from_slice(&q1);
-                ve.copy_from_slice(&v1);
-                ae.copy_from_slice(&qdd1);
+                qe.copy_from_slice(q1);
+                ve.copy_from_slice(v1);
+                ae.copy_from_slice(qdd1);
             } else {
                 te = st.t + (1.0 - af) * h;
-                for i in 0..self.nq {
+                for i in 0..q1.len() {
                     qe[i] = (1.0 - af) * q1[i] + af * st.q[i];
                 }
-                for i in 0..n {
+                for i in 0..v1.len() {
                     ve[i] = (1.0 - af) * v1[i] + af * st.v[i];
                     ae[i] = (1.0 - am) * qdd1[i] + am * st.qdd[i];
                 }
             }
-            let t0 = st.t;
-            problem.residual(te, &qe, &ve, &ae, &mut r);
-            self.stats.residual_evaluations += 1;
+            problem.residual(te, qe, ve, ae, r);
             if !ab {
                 for x in r.iter_mut() {
                     *x /= 1.0 - af;
                 }
             }
+            te
+        };
+        let euclid = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let da = 1.0 / (beta * h * h);
+        // Trial unknowns of the line search.
+        let (mut delta_t, mut v_t, mut a_t, mut qdd_t) = (delta.clone(), v1.clone(), a1.clone(), qdd1.clone());
+        let mut q_t = vec![0.0; self.nq];
+        let mut r_t = vec![0.0; n];
+        // The residual at the current unknowns is already in r (from the line search).
+        let mut have_r = false;
+
+        for k in 0..nopt.max_iter {
+            let t0 = self.state.t;
+            let te = if have_r {
+                // q1, qe, ve, ae were left at the accepted trial point by the line search.
+                if ab { t1 } else { t0 + (1.0 - af) * h }
+            } else {
+                let te = eval(problem, &self.state, &delta, &v1, &qdd1, &mut q1, &mut qe, &mut ve, &mut ae, &mut r);
+                self.stats.residual_evaluations += 1;
+                te
+            };
+            have_r = false;
             if !all_finite(&r) {
                 self.stats.failed_attempts += 1;
                 return Err(fail(format!("residual not finite (Newton iteration {k})"), &r, problem, t0));
             }
+            let mut built_here = false;
             if refactor {
                 let dl = if ab { delta.clone() } else { zero_delta.clone() };
                 self.build_matrix(problem, te, &qe, &ve, &ae, &dl, coefs);
@@ -502,6 +531,7 @@ impl Integrator {
                 self.lu_stale = false;
                 iters_on_factor = 0;
                 fresh = true;
+                built_here = true;
                 refactor = false;
             }
             for i in 0..n {
@@ -522,34 +552,85 @@ impl Integrator {
                 self.lu = None;
                 return Err(fail(format!("singular iteration matrix (Newton iteration {k})"), &r, problem, t0));
             }
+            // Damped Newton on a fresh tangent (the true Newton direction): halve the step
+            // until the simplified correction at the trial point, with the same factorization,
+            // is smaller than the full correction (natural monotonicity). The accepted trial's
+            // residual is kept for the next iteration.
+            let mut alpha = 1.0;
+            if nopt.line_search && built_here {
+                let dn = euclid(&d);
+                loop {
+                    for i in 0..n {
+                        delta_t[i] = delta[i] + alpha * d[i];
+                        v_t[i] = v1[i] + alpha * gp * d[i];
+                        if ab {
+                            a_t[i] = a1[i] + alpha * da * d[i];
+                            qdd_t[i] = qdd1[i] + alpha * bp * d[i];
+                        } else {
+                            qdd_t[i] = qdd1[i] + alpha * da * d[i];
+                        }
+                    }
+                    eval(problem, &self.state, &delta_t, &v_t, &qdd_t, &mut q_t, &mut qe, &mut ve, &mut ae, &mut r_t);
+                    self.stats.residual_evaluations += 1;
+                    let ok = if all_finite(&r_t) {
+                        for i in 0..n {
+                            self.rhs[(i, 0)] = -r_t[i];
+                        }
+                        if let Some(lu) = &self.lu {
+                            lu.solve_in_place(self.rhs.as_mut());
+                        }
+                        let dt = euclid(&(0..n).map(|i| self.rhs[(i, 0)]).collect::<Vec<_>>());
+                        dt.is_finite() && dt <= (1.0 - 0.25 * alpha) * dn
+                    } else {
+                        false
+                    };
+                    if ok || alpha <= 1.0 / 32.0 {
+                        if all_finite(&r_t) {
+                            r.copy_from_slice(&r_t);
+                            q1.copy_from_slice(&q_t);
+                            have_r = true;
+                        }
+                        break;
+                    }
+                    alpha *= 0.5;
+                    self.stats.line_search_cuts += 1;
+                }
+            }
             // Update the unknowns consistently with the integration formulas.
-            let da = 1.0 / (beta * h * h);
             for i in 0..n {
-                delta[i] += d[i];
-                v1[i] += gp * d[i];
+                let di = alpha * d[i];
+                delta[i] += di;
+                v1[i] += gp * di;
                 if ab {
-                    a1[i] += da * d[i];
-                    qdd1[i] += bp * d[i];
+                    a1[i] += da * di;
+                    qdd1[i] += bp * di;
                 } else {
-                    qdd1[i] += da * d[i];
+                    qdd1[i] += da * di;
                 }
             }
             let norm = d
                 .iter()
                 .zip(&delta)
-                .fold(0.0f64, |m, (di, xi)| m.max(di.abs() / (nopt.atol + nopt.rtol * xi.abs())));
+                .fold(0.0f64, |m, (di, xi)| m.max(alpha * di.abs() / (nopt.atol + nopt.rtol * xi.abs())));
             // Accept when the last correction is within tolerance and the contraction-rate
             // estimate of the remaining error is too. The first test matters with an old
             // factorization: d1/d0 can underestimate the rate (d0 carries the predictor error
             // that the old matrix removes well), and an error of rtol * delta in the
-            // increment becomes an error of order rtol * delta / h in the velocities.
-            let converged = if k == 0 || !prev_norm.is_finite() || prev_norm == 0.0 {
-                norm <= 1e-3
-            } else {
+            // increment becomes an error of order rtol * delta / h in the velocities. A damped
+            // correction is never a converged one.
+            let converged = alpha == 1.0
+                && if k == 0 || !prev_norm.is_finite() || prev_norm == 0.0 {
+                    norm <= 1e-3
+                } else {
+                    theta = norm / prev_norm;
+                    norm <= 1.0 && theta < 1.0 && theta / (1.0 - theta) * norm <= 1.0
+                };
+            if alpha < 1.0 && k > 0 && prev_norm.is_finite() && prev_norm > 0.0 {
                 theta = norm / prev_norm;
-                norm <= 1.0 && theta < 1.0 && theta / (1.0 - theta) * norm <= 1.0
-            };
+            }
             if converged || norm == 0.0 {
+                // q1: the configuration of this iteration's residual (after a line search the
+                // accepted trial's, compose(q, delta)); the last correction is within tolerance.
                 if !ab {
                     a1.copy_from_slice(&qdd1);
                 }
@@ -567,7 +648,7 @@ impl Integrator {
                 return Ok(StepInfo { iterations: k + 1, theta });
             }
             if k > 0 && theta >= 1.0 {
-                if fresh && iters_on_factor >= 2 {
+                if fresh && iters_on_factor >= 2 && !(nopt.line_search && alpha < 1.0) {
                     self.stats.failed_attempts += 1;
                     self.lu = None;
                     return Err(fail(format!("Newton diverging (contraction rate {theta:.2} at iteration {k})"), &r, problem, t0));
@@ -576,6 +657,7 @@ impl Integrator {
             } else if !nopt.reuse_factorization
                 || (k > 0 && theta > nopt.theta_max)
                 || iters_on_factor >= nopt.max_iter_per_factor
+                || (nopt.line_search && alpha < 1.0)
             {
                 refactor = true;
             }

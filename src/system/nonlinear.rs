@@ -101,6 +101,8 @@ struct NlPair {
     law: crate::connectors::chuck_contact::PairLaw,
     /// du = l z: three rows of length m.
     l: [Vec<f64>; 3],
+    /// n^T l: the gap change on the basis (an open surface pair is skipped on one dot product).
+    ln: Vec<f64>,
     node: Vector3<f64>,
     /// |force| of the last evaluation (N).
     last_force: f64,
@@ -116,6 +118,12 @@ struct NlContact {
 }
 
 impl NlContact {
+    /// True when a surface pair (no clip spring) is open at z: it carries no load and no
+    /// tangent, so its law need not be evaluated.
+    fn open(p: &NlPair, z: &[f64]) -> bool {
+        p.law.kind == crate::connectors::chuck_contact::PairKind::Surface && p.law.gap0 + p.ln.iter().zip(z).map(|(a, b)| a * b).sum::<f64>() >= 0.0
+    }
+
     fn rel(p: &NlPair, z: &[f64], zd: &[f64]) -> RelativeState {
         let mut du = Vector3::zeros();
         let mut v = Vector3::zeros();
@@ -304,33 +312,32 @@ fn contact_resultant_loads(cs: &super::model::NodeContactSet, n: usize) -> Mat<f
     out
 }
 
-/// tgt += l^T b l with b the 3x3 translational block of a pair's 6x6 tangent.
+/// tgt += l^T b l with b the 3x3 translational block of a pair's 6x6 tangent (a rank-3
+/// update, column by column on contiguous slices).
 fn add_pair_tangent(mat: &Matrix6<f64>, l: &[Vec<f64>; 3], mut tgt: MatMut<'_, f64>) {
     let b3 = mat.fixed_view::<3, 3>(0, 0);
     if b3.iter().all(|x| *x == 0.0) {
         return;
     }
     let m = l[0].len();
-    let mut bl = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
-    for r in 0..3 {
-        for s in 0..3 {
-            let bv = b3[(r, s)];
-            if bv != 0.0 {
-                for j in 0..m {
-                    bl[r][j] += bv * l[s][j];
+    let (l0, l1, l2) = (&l[0][..m], &l[1][..m], &l[2][..m]);
+    for j in 0..m {
+        let lj = [l0[j], l1[j], l2[j]];
+        let b: [f64; 3] = std::array::from_fn(|r| b3[(r, 0)] * lj[0] + b3[(r, 1)] * lj[1] + b3[(r, 2)] * lj[2]);
+        if b == [0.0; 3] {
+            continue;
+        }
+        match tgt.as_mut().col_mut(j).try_as_col_major_mut() {
+            Some(col) => {
+                let col = &mut col.as_slice_mut()[..m];
+                for i in 0..m {
+                    col[i] += l0[i] * b[0] + l1[i] * b[1] + l2[i] * b[2];
                 }
             }
-        }
-    }
-    for j in 0..m {
-        for r in 0..3 {
-            let b = bl[r][j];
-            if b == 0.0 {
-                continue;
-            }
-            let lr = &l[r];
-            for i in 0..m {
-                tgt[(i, j)] += lr[i] * b;
+            None => {
+                for i in 0..m {
+                    tgt[(i, j)] += l0[i] * b[0] + l1[i] * b[1] + l2[i] * b[2];
+                }
             }
         }
     }
@@ -585,7 +592,9 @@ impl NonlinearProblem {
                             }
                         }
                     }
-                    NlPair { law: p.law.clone(), l, node: p.node, last_force: 0.0, last_state: Default::default() }
+                    let nv = p.law.normal.normalize();
+                    let ln = (0..m).map(|j| nv.x * l[0][j] + nv.y * l[1][j] + nv.z * l[2][j]).collect();
+                    NlPair { law: p.law.clone(), l, ln, node: p.node, last_force: 0.0, last_state: Default::default() }
                 })
                 .collect();
             contacts.push(NlContact { name: cs.name.clone(), pairs, last_load: vec![0.0; m] });
@@ -845,6 +854,11 @@ impl DynamicProblem for NonlinearProblem {
         for cs in &mut self.contacts {
             cs.last_load.iter_mut().for_each(|x| *x = 0.0);
             for p in &mut cs.pairs {
+                if NlContact::open(p, z) {
+                    p.last_force = 0.0;
+                    p.last_state = crate::connectors::ConnectorStateFlags { lifted_off: true, ..Default::default() };
+                    continue;
+                }
                 let rel = NlContact::rel(p, z, zd);
                 let out = p.law.evaluate(&rel);
                 let f = out.force;
@@ -931,6 +945,9 @@ impl DynamicProblem for NonlinearProblem {
         }
         for cs in &self.contacts {
             for p in &cs.pairs {
+                if NlContact::open(p, z) {
+                    continue;
+                }
                 let rel = NlContact::rel(p, z, zd);
                 let out = p.law.evaluate(&rel);
                 add_pair_tangent(&out.k, &p.l, k.as_mut());
@@ -1098,9 +1115,21 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
             v0[j] += rows[i][j] * p;
         }
     }
-    let mut io = Options::new(ro.rho_inf, h, t_end)?;
+    let rho_inf = if prob.has_contacts() {
+        let r = model.spec.nonlinear.contact_rho_inf;
+        if !(0.0..=1.0).contains(&r) {
+            return Err(InputError::in_file(file, format!("nonlinear.contact_rho_inf = {r} must be in [0, 1]")).into());
+        }
+        r
+    } else {
+        ro.rho_inf
+    };
+    let mut io = Options::new(rho_inf, h, t_end)?;
     io.record_every = 0;
     io.record_states = false;
+    // Contact makes the residual piecewise smooth: full Newton steps can cycle between
+    // active sets, a damped step does not.
+    io.newton.line_search = prob.has_contacts();
     let mut integ = Integrator::new(&mut prob, io, 0.0, &q0, &v0, None)?;
     let m = prob.modes();
     let free = prob.free_spin();
@@ -1168,7 +1197,7 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
         hold_s: ro.hold_s,
         dt_s: h,
         dt_out_s: dt_out,
-        rho_inf: ro.rho_inf,
+        rho_inf,
         modes: m,
         steps: res.stats.steps,
         steps_per_second: res.stats.steps_per_second(),
@@ -1192,6 +1221,7 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
         "drive": prob.drive_name(),
         "refactorizations": res.stats.refactorizations,
         "step_cuts": res.stats.step_cuts,
+        "line_search_cuts": res.stats.line_search_cuts,
     });
     let run = RunupResult { dt_out, rpm_ref: rpm, theta_ref: angle, sensor_names: model.sensors.iter().map(|x| x.name.clone()).collect(), sensors, z_end: res.state.q[..m].to_vec(), summary, nonlinear: true };
     Ok(NonlinearResult { run, rpm_command, speed_drop, failure, stats: res.stats.clone(), info })

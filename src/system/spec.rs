@@ -81,11 +81,18 @@ pub struct NonlinearSpec {
     /// 2.5 x `analysis.f_max_hz`.
     #[serde(default)]
     pub f_cut_hz: Option<f64>,
+    /// Generalized-alpha rho_inf of a nonlinear run (run-up, hammer) that evaluates a contact
+    /// set (`chuck_contact`); default 0. The contact's penalty directions on the basis
+    /// (100 kHz - 1 MHz) are quasi-static at the run-up's step and must not ring: with
+    /// rho_inf = 0.9 their spurious oscillation enters every step's predictor and Newton
+    /// searches the contact states far from the solution.
+    #[serde(default)]
+    pub contact_rho_inf: f64,
 }
 
 impl Default for NonlinearSpec {
     fn default() -> Self {
-        NonlinearSpec { drag: [0.0, 0.0], drag_omega_reg: 1.0, f_cut_hz: None }
+        NonlinearSpec { drag: [0.0, 0.0], drag_omega_reg: 1.0, f_cut_hz: None, contact_rho_inf: 0.0 }
     }
 }
 

@@ -3,6 +3,7 @@
 
 use faer::{Mat, MatMut};
 use nalgebra::Matrix3;
+use std::f64::consts::TAU;
 use rotorcms::dynamics::{
     DynamicProblem, Formulation, Integrator, LinearSystem, Options, State, Status,
 };
@@ -313,4 +314,95 @@ fn bad_options_are_errors() {
     assert!(Integrator::new(&mut p, o, 0.0, &[0.0], &[0.0], None).is_err());
     let o = opts(0.5, 1e-3, 1.0, Formulation::ArnoldBruls);
     assert!(Integrator::new(&mut p, o, 0.0, &[0.0, 1.0], &[0.0], None).is_err());
+}
+
+/// Forced oscillator with a steep saturating spring F tanh(x / eps) (a regularized Coulomb
+/// friction or contact force): F / eps is 250x the iteration matrix's mass term, so a full
+/// Newton step from the flat side of the tanh jumps across the steep zone to the other flat
+/// side and back (the cycling of the chuck contact's run-up).
+struct Saturating {
+    w: f64,
+    zeta: f64,
+    f: f64,
+    eps: f64,
+    p: f64,
+    wf: f64,
+}
+
+impl Saturating {
+    fn accel(&self, t: f64, x: f64, v: f64) -> f64 {
+        self.p * (self.wf * t).sin() - 2.0 * self.zeta * self.w * v - self.w * self.w * x - self.f * (x / self.eps).tanh()
+    }
+}
+
+impl DynamicProblem for Saturating {
+    fn ndof(&self) -> usize {
+        1
+    }
+    fn residual(&mut self, t: f64, q: &[f64], v: &[f64], a: &[f64], r: &mut [f64]) {
+        r[0] = a[0] - self.accel(t, q[0], v[0]);
+    }
+    fn tangent(&mut self, _t: f64, q: &[f64], _v: &[f64], _a: &[f64], mut k: MatMut<'_, f64>, mut c: MatMut<'_, f64>, mut m: MatMut<'_, f64>) {
+        let th = (q[0] / self.eps).tanh();
+        k[(0, 0)] = self.w * self.w + self.f / self.eps * (1.0 - th * th);
+        c[(0, 0)] = 2.0 * self.zeta * self.w;
+        m[(0, 0)] = 1.0;
+    }
+}
+
+/// (g) Damped Newton (`NewtonOptions::line_search`) on the saturating spring: without it the
+/// steps through the steep zone fail and are cut; with it none is cut, and the history
+/// follows a fine-step RK4 reference.
+#[test]
+fn line_search_passes_a_steep_saturating_force_without_step_cuts() {
+    let mk = || Saturating { w: TAU, zeta: 0.05, f: 100.0, eps: 1e-5, p: 150.0, wf: TAU * 1.3 };
+    let (h, t_end) = (0.01, 3.0);
+    // RK4 reference on a step that resolves the steep zone (F / eps = 1e7: period 2 ms).
+    let n_ref = 3_000_000;
+    let mut reference = Vec::new();
+    {
+        let p = mk();
+        let hr = t_end / n_ref as f64;
+        let (mut x, mut v) = (0.0, 0.0);
+        for i in 0..n_ref {
+            if i % (n_ref / 300) == 0 {
+                reference.push(x);
+            }
+            let t = i as f64 * hr;
+            let (k1x, k1v) = (v, p.accel(t, x, v));
+            let (k2x, k2v) = (v + 0.5 * hr * k1v, p.accel(t + 0.5 * hr, x + 0.5 * hr * k1x, v + 0.5 * hr * k1v));
+            let (k3x, k3v) = (v + 0.5 * hr * k2v, p.accel(t + 0.5 * hr, x + 0.5 * hr * k2x, v + 0.5 * hr * k2v));
+            let (k4x, k4v) = (v + hr * k3v, p.accel(t + hr, x + hr * k3x, v + hr * k3v));
+            x += hr / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+            v += hr / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+        }
+        reference.push(x);
+    }
+    let amp = reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let mut cuts = Vec::new();
+    for ls in [false, true] {
+        let mut p = mk();
+        let mut o = opts(0.8, h, t_end, Formulation::ArnoldBruls);
+        o.newton.line_search = ls;
+        o.record_every = 1;
+        let mut it = Integrator::new(&mut p, o, 0.0, &[0.0], &[0.0], None).unwrap();
+        let r = it.run(&mut p);
+        assert!(r.status.is_completed(), "line search {ls}: {:?}", r.status);
+        // Deviation from the reference at the 300 sample times (every 10 ms).
+        let mut worst = 0.0f64;
+        for (k, xr) in reference.iter().enumerate() {
+            let ts = k as f64 * 0.01;
+            let j = r.history.t.iter().position(|t| (t - ts).abs() < 1e-9);
+            if let Some(j) = j {
+                worst = worst.max((r.history.q[j][0] - xr).abs());
+            }
+        }
+        println!("line search {ls}: {}, {} halvings; max deviation from RK4 {:.3e} of amplitude {amp:.3e}", r.stats, r.stats.line_search_cuts, worst);
+        // The saturating force is a smoothed jump of 2F at x = 0; generalized-alpha at
+        // h = 0.01 s (omega h = 0.06) follows the reference to a few per cent of the amplitude.
+        assert!(worst < 0.05 * amp, "line search {ls}: deviation {worst} vs amplitude {amp}");
+        cuts.push(r.stats.step_cuts);
+    }
+    assert!(cuts[0] > 0, "full Newton should need step cuts on this problem (else the test shows nothing)");
+    assert_eq!(cuts[1], 0, "damped Newton: no step cuts");
 }

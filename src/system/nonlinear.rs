@@ -115,6 +115,57 @@ struct NlContact {
     pairs: Vec<NlPair>,
     /// Generalized load of the last evaluation.
     last_load: Vec<f64>,
+    /// Pair states over the accepted steps.
+    hist: ContactHistory,
+}
+
+/// Pair states of a contact set over the accepted steps of a run (runup.json `contact`): when
+/// the pins lifted off their seats, how far the bit rolled into the bore, how much slipped.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ContactHistory {
+    /// Connector name.
+    pub name: String,
+    /// Accepted steps.
+    pub steps: usize,
+    /// Seat pairs of the set.
+    pub seat_pairs: usize,
+    /// Steps with every seat closed (the pins clamped).
+    pub steps_all_seats_closed: usize,
+    /// Fewest closed seats in a step, and the first time it happened (s).
+    pub min_seats_closed: usize,
+    /// Time of the first step with the fewest closed seats (s).
+    pub min_seats_closed_at_s: f64,
+    /// First and last time a seat was open (s); None if the pins never lifted off.
+    pub seat_open_from_s: Option<f64>,
+    /// Last time a seat was open (s).
+    pub seat_open_until_s: Option<f64>,
+    /// Most surface pairs (bore, socket flanks) closed in a step, and when (s).
+    pub max_surface_closed: usize,
+    /// Time of the first step with the most closed surface pairs (s).
+    pub max_surface_closed_at_s: f64,
+    /// Steps with at least one slipping pair.
+    pub steps_with_slip: usize,
+}
+
+impl ContactHistory {
+    fn record(&mut self, t: f64, seats_closed: usize, surface_closed: usize, slipping: usize) {
+        if self.steps == 0 || seats_closed < self.min_seats_closed {
+            self.min_seats_closed = seats_closed;
+            self.min_seats_closed_at_s = t;
+        }
+        if surface_closed > self.max_surface_closed {
+            self.max_surface_closed = surface_closed;
+            self.max_surface_closed_at_s = t;
+        }
+        self.steps += 1;
+        if seats_closed == self.seat_pairs {
+            self.steps_all_seats_closed += 1;
+        } else {
+            self.seat_open_from_s.get_or_insert(t);
+            self.seat_open_until_s = Some(t);
+        }
+        self.steps_with_slip += usize::from(slipping > 0);
+    }
 }
 
 impl NlContact {
@@ -597,7 +648,9 @@ impl NonlinearProblem {
                     NlPair { law: p.law.clone(), l, ln, node: p.node, last_force: 0.0, last_state: Default::default() }
                 })
                 .collect();
-            contacts.push(NlContact { name: cs.name.clone(), pairs, last_load: vec![0.0; m] });
+            let seat_pairs = cs.pairs.iter().filter(|p| p.law.kind == crate::connectors::chuck_contact::PairKind::Seat).count();
+            let hist = ContactHistory { name: cs.name.clone(), seat_pairs, ..Default::default() };
+            contacts.push(NlContact { name: cs.name.clone(), pairs, last_load: vec![0.0; m], hist });
         }
         let mut spin_k_drive = 0.0;
         let drive = match &drive_p {
@@ -695,6 +748,11 @@ impl NonlinearProblem {
     /// Whether node-to-surface contact sets are evaluated (piecewise smooth residual).
     pub fn has_contacts(&self) -> bool {
         !self.contacts.is_empty()
+    }
+
+    /// Per contact set, the pair states over the accepted steps so far.
+    pub fn contact_history(&self) -> Vec<ContactHistory> {
+        self.contacts.iter().map(|c| c.hist.clone()).collect()
     }
 
     /// Per contact set, the pair states of the last evaluation.
@@ -995,7 +1053,7 @@ impl DynamicProblem for NonlinearProblem {
         }
     }
 
-    fn commit(&mut self, _t: f64, q: &[f64], v: &[f64], _a: &[f64]) {
+    fn commit(&mut self, t: f64, q: &[f64], v: &[f64], _a: &[f64]) {
         let m = self.m;
         for cn in &mut self.conns {
             let mut d = [0.0; 6];
@@ -1009,10 +1067,24 @@ impl DynamicProblem for NonlinearProblem {
             cn.law.commit(&RelativeState::from_q(&d, &dv));
         }
         for cs in &mut self.contacts {
+            let (mut seats, mut surf, mut slip) = (0, 0, 0);
             for p in &mut cs.pairs {
+                if NlContact::open(p, &q[..m]) {
+                    p.law.commit(&NlContact::rel(p, &q[..m], &v[..m]));
+                    continue;
+                }
                 let rel = NlContact::rel(p, &q[..m], &v[..m]);
+                let st = p.law.evaluate(&rel).state;
+                if !st.lifted_off {
+                    match p.law.kind {
+                        crate::connectors::chuck_contact::PairKind::Seat => seats += 1,
+                        crate::connectors::chuck_contact::PairKind::Surface => surf += 1,
+                    }
+                }
+                slip += usize::from(st.slipping);
                 p.law.commit(&rel);
             }
+            cs.hist.record(t, seats, surf, slip);
         }
     }
 
@@ -1091,6 +1163,8 @@ pub struct NonlinearResult {
     pub stats: crate::dynamics::Stats,
     /// Modal coordinates and connector count.
     pub info: serde_json::Value,
+    /// Per contact set, its pair states over the run.
+    pub contact: Vec<ContactHistory>,
 }
 
 /// Integrate the nonlinear run-up; no files written.
@@ -1224,7 +1298,7 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
         "line_search_cuts": res.stats.line_search_cuts,
     });
     let run = RunupResult { dt_out, rpm_ref: rpm, theta_ref: angle, sensor_names: model.sensors.iter().map(|x| x.name.clone()).collect(), sensors, z_end: res.state.q[..m].to_vec(), summary, nonlinear: true };
-    Ok(NonlinearResult { run, rpm_command, speed_drop, failure, stats: res.stats.clone(), info })
+    Ok(NonlinearResult { run, rpm_command, speed_drop, failure, stats: res.stats.clone(), info, contact: prob.contact_history() })
 }
 
 /// Run the nonlinear run-up and write `out/` as the linear run-up does (runup.csv with the
@@ -1258,6 +1332,9 @@ pub fn run_nonlinear_runup(solved: &mut Solved, opts: &NonlinearOptions, out: &P
         o.insert("steps_per_second".into(), serde_json::json!(res.stats.steps_per_second()));
         o.insert("newton_per_step".into(), serde_json::json!(res.stats.newton_per_step()));
         o.insert("speed_drop".into(), serde_json::to_value(&res.speed_drop)?);
+        if !res.contact.is_empty() {
+            o.insert("contact".into(), serde_json::to_value(&res.contact)?);
+        }
         o.insert("reduced_model".into(), res.info.clone());
         o.insert("failure".into(), res.failure.clone().map(serde_json::Value::String).unwrap_or(serde_json::Value::Null));
     }

@@ -291,3 +291,44 @@ fn bad_chuck_contact_input_names_the_connector_and_field() {
         assert!(msg.contains("chuck_clamp") && msg.contains(what), "{msg}");
     }
 }
+
+#[test]
+fn contact_runup_of_the_default_model_passes_both_resonances() {
+    // The 10 s run-up 1000 -> 8000 rpm of the default model with the chuck contact evaluated
+    // pair by pair (free spin through the drive). Before the damped Newton and rho_inf = 0 for
+    // contact runs, Newton cycled between contact states through the resonances (13 462 step
+    // cuts on 0.5 s of the ramp); now the run must get through with few cuts, and show the
+    // dissertation's result (a): the shaft's 1x resonance first, the sleeve's second.
+    use rotorcms::system::{nonlinear, runup};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let so = SystemOptions { cache_dir: root.join("reductions/cache"), ..Default::default() };
+    let mut s = solve(&root.join("substructures/coring_tool.toml"), &so, &|_: &str| {}).unwrap();
+    let ro = RunupOptions { plots: false, ..Default::default() };
+    let dir = std::env::temp_dir().join(format!("rotorcms_test_contact_runup_{}", std::process::id()));
+    let lin = runup::run_runup(&s, &ro, &dir.join("linear")).unwrap();
+    let no = NonlinearOptions { runup: ro, nonlinear_connectors: vec!["chuck_clamp".into()], ..Default::default() };
+    let (nl, r) = nonlinear::run_nonlinear_runup(&mut s, &no, &dir.join("nonlinear")).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(r.failure.is_none());
+    let nominal = (10.0 / 1.25e-4) as usize;
+    eprintln!("{}; contact {:?}", r.stats, r.contact);
+    assert!(r.stats.steps >= nominal && r.stats.step_cuts < nominal / 50, "{} steps, {} step cuts", r.stats.steps, r.stats.step_cuts);
+    assert!(r.stats.newton_per_step() < 8.0, "{:.2} Newton iterations per step", r.stats.newton_per_step());
+    let fwd = |sum: &runup::RunupSummary, label: &str| sum.whirl_order_peaks.iter().find(|p| p.label == label && p.sensor.ends_with("forward")).unwrap().peak_rpm;
+    let (shaft, sleeve) = (fwd(&nl, "1x shaft"), fwd(&nl, "1x sleeve"));
+    let (shaft_lin, sleeve_lin) = (fwd(&lin, "1x shaft"), fwd(&lin, "1x sleeve"));
+    eprintln!("forward 1x peaks with contact: shaft {shaft:.0} rpm, sleeve {sleeve:.0} rpm; linear run-up (all pairs tied) {shaft_lin:.0} / {sleeve_lin:.0} rpm");
+    assert!(shaft < sleeve, "shaft 1x first: {shaft} vs {sleeve} rpm");
+    // Only the closed pairs carry (the linear analysis ties all 273 with k_normal in every
+    // direction), so the resonances can only move down (+0.5 %: the free-spin/drive parity
+    // of the nonlinear run-up with linear connectors); measured -3.1 % / -1.8 %, the bound
+    // of 6 % allows about twice that.
+    for (n, l) in [(shaft, shaft_lin), (sleeve, sleeve_lin)] {
+        assert!(n < 1.005 * l && n > 0.94 * l, "{n} vs linear {l} rpm");
+    }
+    // The pair states are really switching: pins lift off near the shaft resonance and bore
+    // pairs close (roll of the connecting end), with slip.
+    let c = &r.contact[0];
+    assert_eq!(c.steps, r.stats.steps);
+    assert!(c.min_seats_closed < c.seat_pairs && c.max_surface_closed > 0 && c.steps_with_slip > 0, "{c:?}");
+}

@@ -496,7 +496,7 @@ impl Integrator {
         let euclid = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
         let da = 1.0 / (beta * h * h);
         // Trial unknowns of the line search.
-        let (mut delta_t, mut v_t, mut a_t, mut qdd_t) = (delta.clone(), v1.clone(), a1.clone(), qdd1.clone());
+        let (mut delta_t, mut v_t, mut qdd_t) = (delta.clone(), v1.clone(), qdd1.clone());
         let mut q_t = vec![0.0; self.nq];
         let mut r_t = vec![0.0; n];
         // The residual at the current unknowns is already in r (from the line search).
@@ -563,8 +563,8 @@ impl Integrator {
                     for i in 0..n {
                         delta_t[i] = delta[i] + alpha * d[i];
                         v_t[i] = v1[i] + alpha * gp * d[i];
+                        // (the auxiliary acceleration a1 does not enter the residual)
                         if ab {
-                            a_t[i] = a1[i] + alpha * da * d[i];
                             qdd_t[i] = qdd1[i] + alpha * bp * d[i];
                         } else {
                             qdd_t[i] = qdd1[i] + alpha * da * d[i];

@@ -332,3 +332,18 @@ fn contact_runup_of_the_default_model_passes_both_resonances() {
     assert_eq!(c.steps, r.stats.steps);
     assert!(c.min_seats_closed < c.seat_pairs && c.max_surface_closed > 0 && c.steps_with_slip > 0, "{c:?}");
 }
+
+#[test]
+fn contact_rho_inf_out_of_range_is_an_input_error_naming_the_file() {
+    let mut s = load_small();
+    s.model.spec.nonlinear.contact_rho_inf = 1.5;
+    let no = NonlinearOptions {
+        runup: RunupOptions { from_rpm: Some(0.0), to_rpm: Some(0.0), duration_s: 0.0, hold_s: 1e-3, imbalance: false, tumble: false, plots: false, ..Default::default() },
+        prescribed_speed: true,
+        ..Default::default()
+    };
+    let e = rotorcms::system::nonlinear::simulate(&mut s, &no).err().expect("rho_inf 1.5 must be refused");
+    let msg = format!("{e:#}");
+    println!("{msg}");
+    assert!(msg.contains("contact_rho_inf") && msg.contains("chuck_bit.toml"), "{msg}");
+}

@@ -101,6 +101,8 @@ struct NlPair {
     law: crate::connectors::chuck_contact::PairLaw,
     /// du = l z: three rows of length m.
     l: [Vec<f64>; 3],
+    /// n^T l: the gap change on the basis (an open surface pair is skipped on one dot product).
+    ln: Vec<f64>,
     node: Vector3<f64>,
     /// |force| of the last evaluation (N).
     last_force: f64,
@@ -113,9 +115,66 @@ struct NlContact {
     pairs: Vec<NlPair>,
     /// Generalized load of the last evaluation.
     last_load: Vec<f64>,
+    /// Pair states over the accepted steps.
+    hist: ContactHistory,
+}
+
+/// Pair states of a contact set over the accepted steps of a run (runup.json `contact`): when
+/// the pins lifted off their seats, how far the bit rolled into the bore, how much slipped.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ContactHistory {
+    /// Connector name.
+    pub name: String,
+    /// Accepted steps.
+    pub steps: usize,
+    /// Seat pairs of the set.
+    pub seat_pairs: usize,
+    /// Steps with every seat closed (the pins clamped).
+    pub steps_all_seats_closed: usize,
+    /// Fewest closed seats in a step, and the first time it happened (s).
+    pub min_seats_closed: usize,
+    /// Time of the first step with the fewest closed seats (s).
+    pub min_seats_closed_at_s: f64,
+    /// First and last time a seat was open (s); None if the pins never lifted off.
+    pub seat_open_from_s: Option<f64>,
+    /// Last time a seat was open (s).
+    pub seat_open_until_s: Option<f64>,
+    /// Most surface pairs (bore, socket flanks) closed in a step, and when (s).
+    pub max_surface_closed: usize,
+    /// Time of the first step with the most closed surface pairs (s).
+    pub max_surface_closed_at_s: f64,
+    /// Steps with at least one slipping pair.
+    pub steps_with_slip: usize,
+}
+
+impl ContactHistory {
+    fn record(&mut self, t: f64, seats_closed: usize, surface_closed: usize, slipping: usize) {
+        if self.steps == 0 || seats_closed < self.min_seats_closed {
+            self.min_seats_closed = seats_closed;
+            self.min_seats_closed_at_s = t;
+        }
+        if surface_closed > self.max_surface_closed {
+            self.max_surface_closed = surface_closed;
+            self.max_surface_closed_at_s = t;
+        }
+        self.steps += 1;
+        if seats_closed == self.seat_pairs {
+            self.steps_all_seats_closed += 1;
+        } else {
+            self.seat_open_from_s.get_or_insert(t);
+            self.seat_open_until_s = Some(t);
+        }
+        self.steps_with_slip += usize::from(slipping > 0);
+    }
 }
 
 impl NlContact {
+    /// True when a surface pair (no clip spring) is open at z: it carries no load and no
+    /// tangent, so its law need not be evaluated.
+    fn open(p: &NlPair, z: &[f64]) -> bool {
+        p.law.kind == crate::connectors::chuck_contact::PairKind::Surface && p.law.gap0 + p.ln.iter().zip(z).map(|(a, b)| a * b).sum::<f64>() >= 0.0
+    }
+
     fn rel(p: &NlPair, z: &[f64], zd: &[f64]) -> RelativeState {
         let mut du = Vector3::zeros();
         let mut v = Vector3::zeros();
@@ -304,33 +363,32 @@ fn contact_resultant_loads(cs: &super::model::NodeContactSet, n: usize) -> Mat<f
     out
 }
 
-/// tgt += l^T b l with b the 3x3 translational block of a pair's 6x6 tangent.
+/// tgt += l^T b l with b the 3x3 translational block of a pair's 6x6 tangent (a rank-3
+/// update, column by column on contiguous slices).
 fn add_pair_tangent(mat: &Matrix6<f64>, l: &[Vec<f64>; 3], mut tgt: MatMut<'_, f64>) {
     let b3 = mat.fixed_view::<3, 3>(0, 0);
     if b3.iter().all(|x| *x == 0.0) {
         return;
     }
     let m = l[0].len();
-    let mut bl = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
-    for r in 0..3 {
-        for s in 0..3 {
-            let bv = b3[(r, s)];
-            if bv != 0.0 {
-                for j in 0..m {
-                    bl[r][j] += bv * l[s][j];
+    let (l0, l1, l2) = (&l[0][..m], &l[1][..m], &l[2][..m]);
+    for j in 0..m {
+        let lj = [l0[j], l1[j], l2[j]];
+        let b: [f64; 3] = std::array::from_fn(|r| b3[(r, 0)] * lj[0] + b3[(r, 1)] * lj[1] + b3[(r, 2)] * lj[2]);
+        if b == [0.0; 3] {
+            continue;
+        }
+        match tgt.as_mut().col_mut(j).try_as_col_major_mut() {
+            Some(col) => {
+                let col = &mut col.as_slice_mut()[..m];
+                for i in 0..m {
+                    col[i] += l0[i] * b[0] + l1[i] * b[1] + l2[i] * b[2];
                 }
             }
-        }
-    }
-    for j in 0..m {
-        for r in 0..3 {
-            let b = bl[r][j];
-            if b == 0.0 {
-                continue;
-            }
-            let lr = &l[r];
-            for i in 0..m {
-                tgt[(i, j)] += lr[i] * b;
+            None => {
+                for i in 0..m {
+                    tgt[(i, j)] += l0[i] * b[0] + l1[i] * b[1] + l2[i] * b[2];
+                }
             }
         }
     }
@@ -585,10 +643,14 @@ impl NonlinearProblem {
                             }
                         }
                     }
-                    NlPair { law: p.law.clone(), l, node: p.node, last_force: 0.0, last_state: Default::default() }
+                    let nv = p.law.normal.normalize();
+                    let ln = (0..m).map(|j| nv.x * l[0][j] + nv.y * l[1][j] + nv.z * l[2][j]).collect();
+                    NlPair { law: p.law.clone(), l, ln, node: p.node, last_force: 0.0, last_state: Default::default() }
                 })
                 .collect();
-            contacts.push(NlContact { name: cs.name.clone(), pairs, last_load: vec![0.0; m] });
+            let seat_pairs = cs.pairs.iter().filter(|p| p.law.kind == crate::connectors::chuck_contact::PairKind::Seat).count();
+            let hist = ContactHistory { name: cs.name.clone(), seat_pairs, ..Default::default() };
+            contacts.push(NlContact { name: cs.name.clone(), pairs, last_load: vec![0.0; m], hist });
         }
         let mut spin_k_drive = 0.0;
         let drive = match &drive_p {
@@ -686,6 +748,11 @@ impl NonlinearProblem {
     /// Whether node-to-surface contact sets are evaluated (piecewise smooth residual).
     pub fn has_contacts(&self) -> bool {
         !self.contacts.is_empty()
+    }
+
+    /// Per contact set, the pair states over the accepted steps so far.
+    pub fn contact_history(&self) -> Vec<ContactHistory> {
+        self.contacts.iter().map(|c| c.hist.clone()).collect()
     }
 
     /// Per contact set, the pair states of the last evaluation.
@@ -845,6 +912,11 @@ impl DynamicProblem for NonlinearProblem {
         for cs in &mut self.contacts {
             cs.last_load.iter_mut().for_each(|x| *x = 0.0);
             for p in &mut cs.pairs {
+                if NlContact::open(p, z) {
+                    p.last_force = 0.0;
+                    p.last_state = crate::connectors::ConnectorStateFlags { lifted_off: true, ..Default::default() };
+                    continue;
+                }
                 let rel = NlContact::rel(p, z, zd);
                 let out = p.law.evaluate(&rel);
                 let f = out.force;
@@ -931,6 +1003,9 @@ impl DynamicProblem for NonlinearProblem {
         }
         for cs in &self.contacts {
             for p in &cs.pairs {
+                if NlContact::open(p, z) {
+                    continue;
+                }
                 let rel = NlContact::rel(p, z, zd);
                 let out = p.law.evaluate(&rel);
                 add_pair_tangent(&out.k, &p.l, k.as_mut());
@@ -978,7 +1053,7 @@ impl DynamicProblem for NonlinearProblem {
         }
     }
 
-    fn commit(&mut self, _t: f64, q: &[f64], v: &[f64], _a: &[f64]) {
+    fn commit(&mut self, t: f64, q: &[f64], v: &[f64], _a: &[f64]) {
         let m = self.m;
         for cn in &mut self.conns {
             let mut d = [0.0; 6];
@@ -992,10 +1067,24 @@ impl DynamicProblem for NonlinearProblem {
             cn.law.commit(&RelativeState::from_q(&d, &dv));
         }
         for cs in &mut self.contacts {
+            let (mut seats, mut surf, mut slip) = (0, 0, 0);
             for p in &mut cs.pairs {
+                if NlContact::open(p, &q[..m]) {
+                    p.law.commit(&NlContact::rel(p, &q[..m], &v[..m]));
+                    continue;
+                }
                 let rel = NlContact::rel(p, &q[..m], &v[..m]);
+                let st = p.law.evaluate(&rel).state;
+                if !st.lifted_off {
+                    match p.law.kind {
+                        crate::connectors::chuck_contact::PairKind::Seat => seats += 1,
+                        crate::connectors::chuck_contact::PairKind::Surface => surf += 1,
+                    }
+                }
+                slip += usize::from(st.slipping);
                 p.law.commit(&rel);
             }
+            cs.hist.record(t, seats, surf, slip);
         }
     }
 
@@ -1074,6 +1163,8 @@ pub struct NonlinearResult {
     pub stats: crate::dynamics::Stats,
     /// Modal coordinates and connector count.
     pub info: serde_json::Value,
+    /// Per contact set, its pair states over the run.
+    pub contact: Vec<ContactHistory>,
 }
 
 /// Integrate the nonlinear run-up; no files written.
@@ -1098,9 +1189,21 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
             v0[j] += rows[i][j] * p;
         }
     }
-    let mut io = Options::new(ro.rho_inf, h, t_end)?;
+    let rho_inf = if prob.has_contacts() {
+        let r = model.spec.nonlinear.contact_rho_inf;
+        if !(0.0..=1.0).contains(&r) {
+            return Err(InputError::in_file(file, format!("nonlinear.contact_rho_inf = {r} must be in [0, 1]")).into());
+        }
+        r
+    } else {
+        ro.rho_inf
+    };
+    let mut io = Options::new(rho_inf, h, t_end)?;
     io.record_every = 0;
     io.record_states = false;
+    // Contact makes the residual piecewise smooth: full Newton steps can cycle between
+    // active sets, a damped step does not.
+    io.newton.line_search = prob.has_contacts();
     let mut integ = Integrator::new(&mut prob, io, 0.0, &q0, &v0, None)?;
     let m = prob.modes();
     let free = prob.free_spin();
@@ -1168,7 +1271,7 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
         hold_s: ro.hold_s,
         dt_s: h,
         dt_out_s: dt_out,
-        rho_inf: ro.rho_inf,
+        rho_inf,
         modes: m,
         steps: res.stats.steps,
         steps_per_second: res.stats.steps_per_second(),
@@ -1192,9 +1295,10 @@ pub fn simulate(solved: &mut Solved, opts: &NonlinearOptions) -> anyhow::Result<
         "drive": prob.drive_name(),
         "refactorizations": res.stats.refactorizations,
         "step_cuts": res.stats.step_cuts,
+        "line_search_cuts": res.stats.line_search_cuts,
     });
     let run = RunupResult { dt_out, rpm_ref: rpm, theta_ref: angle, sensor_names: model.sensors.iter().map(|x| x.name.clone()).collect(), sensors, z_end: res.state.q[..m].to_vec(), summary, nonlinear: true };
-    Ok(NonlinearResult { run, rpm_command, speed_drop, failure, stats: res.stats.clone(), info })
+    Ok(NonlinearResult { run, rpm_command, speed_drop, failure, stats: res.stats.clone(), info, contact: prob.contact_history() })
 }
 
 /// Run the nonlinear run-up and write `out/` as the linear run-up does (runup.csv with the
@@ -1228,6 +1332,9 @@ pub fn run_nonlinear_runup(solved: &mut Solved, opts: &NonlinearOptions, out: &P
         o.insert("steps_per_second".into(), serde_json::json!(res.stats.steps_per_second()));
         o.insert("newton_per_step".into(), serde_json::json!(res.stats.newton_per_step()));
         o.insert("speed_drop".into(), serde_json::to_value(&res.speed_drop)?);
+        if !res.contact.is_empty() {
+            o.insert("contact".into(), serde_json::to_value(&res.contact)?);
+        }
         o.insert("reduced_model".into(), res.info.clone());
         o.insert("failure".into(), res.failure.clone().map(serde_json::Value::String).unwrap_or(serde_json::Value::Null));
     }

@@ -68,3 +68,11 @@ fn names_the_softened_bearing_and_nothing_on_the_nominal() {
     println!("{}", rotorcms::diagnosis::system::format_system_diagnosis(&d0));
     assert!(d0.diagnosis["effects"].as_array().unwrap().is_empty(), "no effect on the nominal machine");
 }
+
+#[test]
+fn bad_system_effect_is_named() {
+    let e = SystemEffect::parse_list("bearing_stiffness,bogus").unwrap_err().to_string();
+    assert!(e.contains("bogus") && e.contains("hand_arm_stiffness"), "{e}");
+    let e = format!("{:#}", rotorcms::diagnosis::system::diagnose_system_command(&root().join("substructures/coring_tool.toml"), &root().join("tests/data/no_such.toml"), None, None, None, &root().join("reductions/cache")).unwrap_err());
+    assert!(e.contains("no_such.toml"), "{e}");
+}

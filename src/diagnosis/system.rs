@@ -184,6 +184,9 @@ pub fn candidates(base: &toml::Table, effects: &[SystemEffect], variant: &str) -
     out
 }
 
+/// Relative frequency window of the MAC pairing in the diagnosis.
+pub const PAIRING_WINDOW: f64 = 0.7;
+
 /// Options of a system diagnosis.
 #[derive(Debug, Clone)]
 pub struct SystemDiagnoseOptions {
@@ -260,8 +263,15 @@ struct FitOut {
     evaluations: usize,
 }
 
-fn chi2(errors: &[f64], macs: &[Option<f64>], o: &SystemDiagnoseOptions) -> f64 {
-    let f: f64 = errors.iter().map(|e| (e / o.noise_pct).powi(2)).sum();
+/// Frequency noise of each measured mode (1 sigma, percent): the stated noise, widened for a
+/// heavily damped mode whose broad peak locates its pole less sharply (10 zeta, in percent:
+/// 1 % at 10 % damping, a tenth of the half-power bandwidth).
+fn frequency_sigma_pct(measured: &MeasuredModes, o: &SystemDiagnoseOptions) -> Vec<f64> {
+    measured.modes.iter().map(|m| (o.noise_pct.powi(2) + (1000.0 * m.damping_ratio.unwrap_or(0.0)).powi(2)).sqrt()).collect()
+}
+
+fn chi2(errors: &[f64], macs: &[Option<f64>], sigma: &[f64], o: &SystemDiagnoseOptions) -> f64 {
+    let f: f64 = errors.iter().zip(sigma).map(|(e, s)| (e / s).powi(2)).sum();
     let m: f64 = macs.iter().flatten().map(|m| ((1.0 - m) / o.mac_noise).powi(2)).sum();
     f + m
 }
@@ -270,7 +280,9 @@ fn fit(system: &Path, measured: &MeasuredModes, source: &ShapeSource, cache_dir:
     let params: Vec<Parameter> = cands.iter().map(|c| c.parameter()).collect();
     // A loose residual tolerance: the fit is ranked against the measurement noise, so
     // iterating below a hundredth of it buys nothing.
-    let popts = ParamsOptions { max_iterations: Some(iterations), residual_tolerance: Some(1e-4), variant: Some(variant.to_string()), ..Default::default() };
+    // A wide frequency window: a support mode of the hand moves by the square root of a
+    // 2.5x stiffness change (58 %); the MAC at the sensors keeps the pairs apart.
+    let popts = ParamsOptions { max_iterations: Some(iterations), residual_tolerance: Some(1e-4), frequency_window: Some(PAIRING_WINDOW), variant: Some(variant.to_string()), ..Default::default() };
     let r: SystemUpdateResult = update_system_with(system, measured, source, None, &params, &popts, system, cache_dir)?;
     Ok(FitOut {
         factors: r.base.parameters.iter().map(|p| p.r#final).collect(),
@@ -304,10 +316,10 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
     let kept_measured;
     let measured = match source {
         ShapeSource::Sensors(sensors) if !sensors.is_empty() && measured.modes.iter().all(|m| !m.shape.is_empty()) => {
-            let ok = crate::updating::system::mac_pairable(system, cache_dir, measured, sensors, Some(&variant))?;
+            let ok = crate::updating::system::mac_pairable(system, cache_dir, measured, sensors, Some(&variant), PAIRING_WINDOW)?;
             let dropped: Vec<String> = measured.modes.iter().zip(&ok).filter(|(_, k)| !**k).map(|(m, _)| format!("{:.3} Hz", m.frequency_hz)).collect();
             if !dropped.is_empty() {
-                notes.push(format!("measured modes left out (no nominal mode within 30 % has MAC >= 0.6 at the sensors): {}", dropped.join(", ")));
+                notes.push(format!("measured modes left out (no nominal mode within the pairing window has MAC >= 0.6 at the sensors): {}", dropped.join(", ")));
             }
             kept_measured = MeasuredModes { modes: measured.modes.iter().zip(&ok).filter(|(_, k)| **k).map(|(m, _)| m.clone()).collect(), ..measured.clone() };
             if kept_measured.modes.is_empty() {
@@ -318,10 +330,11 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
         _ => measured,
     };
     // The nominal gap first (no iteration): a gap within the noise needs no candidate fits.
+    let sigma = frequency_sigma_pct(measured, opts);
     let nominal = fit(system, measured, source, cache_dir, &[&cands[0]], &variant, 0)?;
     let mut evaluations = nominal.evaluations;
     let n = measured.modes.len() + nominal.macs_before.iter().flatten().count();
-    let chi_nom = chi2(&nominal.errors_before, &nominal.macs_before, opts);
+    let chi_nom = chi2(&nominal.errors_before, &nominal.macs_before, &sigma, opts);
     let threshold = no_effect_threshold(n);
     let mut entries: Vec<(Vec<usize>, FitOut)> = Vec::new();
     if chi_nom > threshold {
@@ -334,7 +347,7 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
             })
             .collect::<anyhow::Result<_>>()?;
         evaluations += singles.iter().map(|f| f.evaluations).sum::<usize>();
-        let mut ranked: Vec<(usize, f64)> = singles.iter().enumerate().map(|(i, f)| (i, chi2(&f.errors, &f.macs, opts))).collect();
+        let mut ranked: Vec<(usize, f64)> = singles.iter().enumerate().map(|(i, f)| (i, chi2(&f.errors, &f.macs, &sigma, opts))).collect();
         ranked.sort_by(|a, b| a.1.total_cmp(&b.1));
         // A single effect down to the noise (chi-square <= n) cannot be beaten by a pair
         // under the criterion's floor: pairs are fitted only when none gets there.
@@ -358,7 +371,7 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
     let model_before = nominal.model_before.clone();
     let mut ranking: Vec<SystemRankEntry> = vec![SystemRankEntry { effects: vec![], factors: vec![], gap_after: GapSummary::of(&nominal_errors, &nominal_macs), chi2: chi_nom, score: score(chi_nom, n, 0) }];
     for (set, f) in &entries {
-        let c = chi2(&f.errors, &f.macs, opts);
+        let c = chi2(&f.errors, &f.macs, &sigma, opts);
         ranking.push(SystemRankEntry { effects: set.iter().map(|&i| cands[i].label()).collect(), factors: f.factors.clone(), gap_after: GapSummary::of(&f.errors, &f.macs), chi2: c, score: score(c, n, set.len()) });
     }
     ranking.sort_by(|a, b| a.score.total_cmp(&b.score));

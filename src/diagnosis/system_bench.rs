@@ -19,7 +19,7 @@ use std::fmt::Write;
 use std::path::Path;
 
 /// Noise of the measured frequencies (1 sigma, relative): what pLSCF leaves from FRFs with
-/// 0.5 % noise on lightly damped modes.
+/// 0.5 % noise on lightly damped modes (a damped mode adds 5 zeta).
 pub const FREQUENCY_NOISE: f64 = 5e-4;
 /// Shape noise per component (1 sigma, relative to the mode's largest component).
 pub const SHAPE_NOISE: f64 = 5e-3;
@@ -169,8 +169,9 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
         let raw_path = work.join(format!("case_{case}_all.toml"));
         crate::atomic_write::write_atomic(&raw_path, raw.as_bytes())?;
         let m = read_measurement(&raw_path)?;
-        // What a test sees: lightly damped modes (< 5 %) from 20 Hz to f_max whose shape at
-        // the sensors is at least 5 % of the best seen one.
+        // What a test sees: elastic modes up to f_max, damped under 25 %, whose shape at the
+        // sensors is at least 5 % of the best seen one; the identified frequency scatters
+        // more for a heavily damped mode (0.05 % plus 5 zeta, in percent).
         let norm = |s: &[num_complex::Complex64]| s.iter().map(|v| v.norm_sqr()).sum::<f64>().sqrt();
         let best = m.modes.modes.iter().map(|md| norm(&md.shape)).fold(0.0, f64::max);
         let gains: Vec<f64> = sensors.iter().map(|_| 1.0 + CALIBRATION * rng.normal()).collect();
@@ -178,12 +179,12 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
         let mut used = 0;
         for md in &m.modes.modes {
             let z = md.damping_ratio.unwrap_or(0.0);
-            if md.frequency_hz < 20.0 || md.frequency_hz > f_max || z > 0.05 || norm(&md.shape) < 0.05 * best {
+            if md.frequency_hz < 1.0 || md.frequency_hz > f_max || z > 0.25 || norm(&md.shape) < 0.05 * best {
                 continue;
             }
             used += 1;
             let amax = md.shape.iter().map(|v| v.norm()).fold(0.0, f64::max);
-            let f = md.frequency_hz * (1.0 + FREQUENCY_NOISE * rng.normal());
+            let f = md.frequency_hz * (1.0 + (FREQUENCY_NOISE + 5.0 * z) * rng.normal());
             let shape: Vec<String> = md.shape.iter().zip(&gains).map(|(v, g)| format!("{:e}", v.re * g + SHAPE_NOISE * amax * rng.normal())).collect();
             let _ = write!(toml_out, "\n[[mode]]\nfrequency_hz = {f:e}\ndamping_ratio = {z:e}\nshape = [{}]\n", shape.join(", "));
         }

@@ -351,10 +351,10 @@ fn mac_assign(measured: &MeasuredModes, mac_min: f64, window: f64, elastic: &[us
     (out, macs)
 }
 
-/// Which measured modes (shapes at the named `sensors`) pair by MAC (>= 0.6 within 30 % in
-/// frequency, the update's defaults) with a mode at rest of the system file as it is: a mode
+/// Which measured modes (shapes at the named `sensors`) pair by MAC (>= 0.6, the update's
+/// default, within the relative frequency `window`) with a mode at rest of the system file as it is: a mode
 /// the sensors barely see may find none, and a diagnosis then leaves it out.
-pub fn mac_pairable(system: &Path, cache_dir: &Path, measured: &MeasuredModes, sensors: &[String], variant: Option<&str>) -> anyhow::Result<Vec<bool>> {
+pub fn mac_pairable(system: &Path, cache_dir: &Path, measured: &MeasuredModes, sensors: &[String], variant: Option<&str>, window: f64) -> anyhow::Result<Vec<bool>> {
     let text = std::fs::read_to_string(system).map_err(|e| InputError::in_file(system, format!("cannot read: {e}")))?;
     let model = SystemModel::from_str(&text, system, cache_dir, variant, &|_| {})?;
     let rows: Vec<Vec<(usize, f64)>> = sensors
@@ -365,7 +365,7 @@ pub fn mac_pairable(system: &Path, cache_dir: &Path, measured: &MeasuredModes, s
     let (e, _) = evaluate_model(&model, &sopts, &rows, false, None)?;
     let fmax = e.freqs.iter().cloned().fold(0.0, f64::max);
     let elastic: Vec<usize> = (0..e.freqs.len()).filter(|&j| e.freqs[j] > 1e-3 * fmax.max(1.0) && e.freqs[j] > 0.01).collect();
-    let (out, _) = mac_assign(measured, 0.6, 0.3, &elastic, &e);
+    let (out, _) = mac_assign(measured, 0.6, window, &elastic, &e);
     Ok(out.iter().map(|&j| j != usize::MAX).collect())
 }
 

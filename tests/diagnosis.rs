@@ -101,7 +101,7 @@ fn crate_path(p: &str) -> std::path::PathBuf {
 /// global candidates of section 6.1.2. What it names is printed, not forced; the frequencies
 /// alone cannot tell E from rho.
 #[test]
-#[ignore = "issue 7 not met yet: on the coarse core_bit_thesis mesh (up to 7 % discretization error in the ovalization modes) the chosen effect lowers the noise- and discretization-weighted chi-square but not the RMS gap; slow (a 135k-DOF refinement solve): run with --ignored"]
+#[ignore = "issue 7 not met yet: the representative bit was fitted to Table 6.1 on its own 32-around mesh, so the measured values carry that mesh's discretization error (up to 1.26 % in the ovalization modes); the diagnosis removes it from the model, after which the ovalization excess is gone and E + density (0.80 % RMS) wins over outer diameter + E (0.87 %); slow (a 220k-DOF refinement solve, 15 min under load): run with --ignored"]
 fn dissertation_core_bit_replay() {
     let def = read_part_toml(&crate_path("substructures/core_bit_thesis.toml")).unwrap();
     let meas = read_measurement(&crate_path("tests/data/updating/core_bit_table_6_1.toml")).unwrap();

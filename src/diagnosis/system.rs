@@ -267,7 +267,7 @@ struct FitOut {
 /// heavily damped mode whose broad peak locates its pole less sharply (10 zeta, in percent:
 /// 1 % at 10 % damping, a tenth of the half-power bandwidth).
 fn frequency_sigma_pct(measured: &MeasuredModes, o: &SystemDiagnoseOptions) -> Vec<f64> {
-    measured.modes.iter().map(|m| (o.noise_pct.powi(2) + (1000.0 * m.damping_ratio.unwrap_or(0.0)).powi(2)).sqrt()).collect()
+    measured.modes.iter().map(|m| (o.noise_pct.powi(2) + (10.0 * m.damping_ratio.unwrap_or(0.0)).powi(2)).sqrt()).collect()
 }
 
 fn chi2(errors: &[f64], macs: &[Option<f64>], sigma: &[f64], o: &SystemDiagnoseOptions) -> f64 {

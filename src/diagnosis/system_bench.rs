@@ -184,7 +184,7 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
             }
             used += 1;
             let amax = md.shape.iter().map(|v| v.norm()).fold(0.0, f64::max);
-            let f = md.frequency_hz * (1.0 + (FREQUENCY_NOISE + 5.0 * z) * rng.normal());
+            let f = md.frequency_hz * (1.0 + (FREQUENCY_NOISE + 0.05 * z) * rng.normal());
             let shape: Vec<String> = md.shape.iter().zip(&gains).map(|(v, g)| format!("{:e}", v.re * g + SHAPE_NOISE * amax * rng.normal())).collect();
             let _ = write!(toml_out, "\n[[mode]]\nfrequency_hz = {f:e}\ndamping_ratio = {z:e}\nshape = [{}]\n", shape.join(", "));
         }

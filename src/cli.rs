@@ -178,6 +178,14 @@ pub enum Command {
         /// Random seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// How the measurement is made: `frf` (FRFs synthesized at 30 triaxial points with
+        /// 0.5 % noise and 1 % calibration errors, identified by pLSCF + LSFD) or `modes`
+        /// (truth frequencies with 0.5 % noise and the truth's types).
+        #[arg(long, default_value = "frf")]
+        setting: String,
+        /// Refinement of the truth mesh (default: the diagnosed refinement + 1).
+        #[arg(long)]
+        truth_refinement: Option<usize>,
         /// Write the cases and the confusion matrix as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -825,8 +833,8 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::DiagnoseBench { cases, seed, json } => {
-            let b = crate::diagnosis::bench::bench_command(cases, seed, json.as_deref())?;
+        Command::DiagnoseBench { cases, seed, setting, truth_refinement, json } => {
+            let b = crate::diagnosis::bench::bench_command(cases, seed, &setting, truth_refinement, json.as_deref())?;
             print!("{}", crate::diagnosis::bench::format_bench(&b));
             Ok(())
         }

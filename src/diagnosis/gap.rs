@@ -17,8 +17,10 @@ pub struct Evaluation {
     pub modes: Vec<ModelMode>,
     /// Model mass (kg).
     pub mass_kg: f64,
-    /// Elastic mode shapes (full length, 3 per node), only when asked for.
+    /// Elastic mode shapes (full length, 3 per node, mass-normalized), only when asked for.
     pub shapes: Vec<Vec<f64>>,
+    /// Frequencies of the elastic modes before collapsing (Hz), in the order of `shapes`.
+    pub raw_frequencies_hz: Vec<f64>,
 }
 
 impl Evaluation {
@@ -31,7 +33,7 @@ impl Evaluation {
 /// Free-free modes of a mesh up to `fmax_hz` (the full modal analysis, with its Sturm check).
 pub fn evaluate(mesh: &Mesh, fmax_hz: f64, keep_shapes: bool) -> anyhow::Result<Evaluation> {
     let (rep, sh) = run_modal(mesh, &[], &ModalRequest { modes: None, fmax_hz: Some(fmax_hz) }, &|_| {})?;
-    Ok(Evaluation { modes: collapse(&rep.modes), mass_kg: rep.mass_kg, shapes: if keep_shapes { sh.shapes } else { Vec::new() } })
+    Ok(Evaluation { modes: collapse(&rep.modes), mass_kg: rep.mass_kg, shapes: if keep_shapes { sh.shapes } else { Vec::new() }, raw_frequencies_hz: rep.modes.iter().map(|m| m.frequency_hz).collect() })
 }
 
 /// The lowest `n_elastic` free-free modes of a mesh that differs from a checked nominal one
@@ -70,7 +72,7 @@ pub fn evaluate_modes(mesh: &Mesh, n_elastic: usize) -> anyhow::Result<Evaluatio
             type_share: t.share,
         });
     }
-    Ok(Evaluation { modes: collapse(&reps), mass_kg: asm.total_mass, shapes: Vec::new() })
+    Ok(Evaluation { modes: collapse(&reps), mass_kg: asm.total_mass, shapes: Vec::new(), raw_frequencies_hz: reps.iter().map(|m| m.frequency_hz).collect() })
 }
 
 /// The three numbers of a gap.
@@ -232,6 +234,84 @@ pub fn shape_correlation(meas: &MeasuredModes, targets: &[Target], idx: &[usize]
     (macs, comac)
 }
 
+/// MAC of a measured shape with the span of real model shapes (a double mode's members): the
+/// share of |phi|^2 that the least-squares combination of the basis reproduces, so a double
+/// mode measured at any orientation scores as its plane does (a single member: the MAC).
+pub fn subspace_mac(phi: &[Complex64], basis: &[Vec<f64>]) -> f64 {
+    let k = basis.len();
+    let pp: f64 = phi.iter().map(|z| z.norm_sqr()).sum();
+    if k == 0 || pp <= 0.0 {
+        return 0.0;
+    }
+    let g = nalgebra::DMatrix::<f64>::from_fn(k, k, |a, b| basis[a].iter().zip(&basis[b]).map(|(x, y)| x * y).sum());
+    let r: Vec<Complex64> = basis.iter().map(|b| b.iter().zip(phi).map(|(x, z)| z * *x).sum()).collect();
+    let Some(chol) = g.cholesky() else { return 0.0 };
+    let re = chol.solve(&nalgebra::DVector::from_iterator(k, r.iter().map(|z| z.re)));
+    let im = chol.solve(&nalgebra::DVector::from_iterator(k, r.iter().map(|z| z.im)));
+    // Fitted energy r^H G^-1 r (G real).
+    let fit: f64 = (0..k).map(|a| r[a].re * re[a] + r[a].im * im[a]).sum();
+    (fit / pp).clamp(0.0, 1.0)
+}
+
+/// Orders of typed targets from their shapes: within each type, measured and model modes
+/// (`e` with shapes) are matched greedily by MAC (best member of a double mode), highest
+/// first, when the MAC is at least 0.5; a matched target takes its model mode's order, so a
+/// mode missing from the measurement does not shift the pairing of the later ones. Unmatched
+/// targets keep their rank when that order is free, else take the free model mode of their
+/// type nearest in frequency. Returns the number of targets whose order changed.
+pub fn orders_by_mac(targets: &mut [Target], meas: &MeasuredModes, e: &Evaluation, map: &ShapeMap) -> usize {
+    if e.shapes.is_empty() {
+        return 0;
+    }
+    let mut cand: Vec<(f64, usize, usize)> = Vec::new();
+    for (ti, t) in targets.iter().enumerate() {
+        let Some(k) = &t.kind else { continue };
+        let phi = &meas.modes[t.measured].shape;
+        if phi.len() != map.dofs.len() {
+            continue;
+        }
+        for (j, m) in e.modes.iter().enumerate().filter(|(_, m)| m.kind == *k) {
+            let basis: Vec<Vec<f64>> = m.members.iter().filter_map(|&q| e.shapes.get(q)).map(|sh| model_at(map, sh).iter().map(|z| z.re).collect()).collect();
+            let best = subspace_mac(phi, &basis);
+            if best >= 0.5 {
+                cand.push((best, ti, j));
+            }
+        }
+    }
+    cand.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut new_order: Vec<Option<usize>> = vec![None; targets.len()];
+    let mut used = vec![false; e.modes.len()];
+    for (_, ti, j) in cand {
+        if new_order[ti].is_none() && !used[j] {
+            new_order[ti] = Some(j);
+            used[j] = true;
+        }
+    }
+    let mut changed = 0;
+    for ti in 0..targets.len() {
+        let Some(k) = targets[ti].kind.clone() else { continue };
+        let j = match new_order[ti] {
+            Some(j) => Some(j),
+            None => {
+                let by_rank = e.modes.iter().position(|m| m.kind == k && m.order == targets[ti].order).filter(|&j| !used[j]);
+                let f = targets[ti].frequency_hz;
+                let j = by_rank.or_else(|| (0..e.modes.len()).filter(|&j| !used[j] && e.modes[j].kind == k).min_by(|&a, &b| (e.modes[a].frequency_hz - f).abs().total_cmp(&(e.modes[b].frequency_hz - f).abs())));
+                if let Some(j) = j {
+                    used[j] = true;
+                }
+                j
+            }
+        };
+        if let Some(j) = j
+            && e.modes[j].order != targets[ti].order
+        {
+            targets[ti].order = e.modes[j].order;
+            changed += 1;
+        }
+    }
+    changed
+}
+
 /// Pair the targets with an evaluation (error names the measured mode the model cannot supply).
 pub fn pair_with(targets: &[Target], e: &Evaluation) -> anyhow::Result<Vec<usize>> {
     pair(targets, &e.modes).map_err(|m| anyhow::anyhow!("{m}"))
@@ -284,4 +364,22 @@ pub fn where_in_words(rows: &[WhereRow], fams: &[FamilyGap], noise_pct: f64, mas
         s.push(format!("mass: model {model:.5} kg, measured {meas:.5} kg ({:+.2} %)", 100.0 * (model - meas) / meas));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn subspace_mac_sees_a_rotated_double_mode() {
+        // cos and sin members; a measured 45-degree combination with a complex phase.
+        let th: Vec<f64> = (0..8).map(|k| k as f64 * std::f64::consts::TAU / 8.0).collect();
+        let c: Vec<f64> = th.iter().map(|t| t.cos()).collect();
+        let s: Vec<f64> = th.iter().map(|t| t.sin()).collect();
+        let phi: Vec<Complex64> = th.iter().map(|t| Complex64::from_polar(1.0, 0.4) * (t - 0.785).cos()).collect();
+        assert!((subspace_mac(&phi, &[c.clone(), s]) - 1.0).abs() < 1e-12);
+        let single = subspace_mac(&phi, &[c.clone()]);
+        let plain = crate::ema::correlation::mac(&phi, &c.iter().map(|x| Complex64::new(*x, 0.0)).collect::<Vec<_>>());
+        assert!((single - plain).abs() < 1e-12 && single < 0.6, "{single} {plain}");
+    }
 }

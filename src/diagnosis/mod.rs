@@ -41,6 +41,11 @@ pub struct DiagnoseOptions {
     pub discretization_share: f64,
     /// Pairs are formed among this many best single effects (all pairs when >= the count).
     pub pairs_from_top: usize,
+    /// The discretization correction is re-measured at the fitted values of this many best
+    /// single effects (refined model with the effect) before they are refitted and ranked:
+    /// an effect changes the model's own discretization error (a soft band, a ring mass), and
+    /// the nominal correction would leave that change to a second effect.
+    pub recorrect_top: usize,
     /// Fit options.
     pub fit: FitOptions,
     /// Progress to stderr.
@@ -55,6 +60,7 @@ impl Default for DiagnoseOptions {
             mass_noise_pct: 0.2,
             discretization_share: 0.25,
             pairs_from_top: 3,
+            recorrect_top: 2,
             fit: FitOptions::default(),
             verbose: false,
         }
@@ -172,6 +178,9 @@ pub struct Prepared {
     pub coarse: Evaluation,
     /// Nominal refined evaluation (refinement + 1).
     pub fine: Evaluation,
+    /// Context of the refined part, to apply effects to it (generated parts only; a deck's
+    /// subdivision is not re-solved per candidate).
+    pub fine_ctx: Option<PartContext>,
     /// Mesh of the coarse nominal model.
     pub mesh: crate::mesh::Mesh,
     /// Model frequencies are computed up to here (Hz).
@@ -192,7 +201,10 @@ pub fn prepare(def: &PartDefinition, fmax_meas_hz: f64) -> anyhow::Result<Prepar
     fine_def.refinement = r + 1;
     let fine = evaluate(&generate(&fine_def)?, fmax_hz, false).with_context(|| format!("modal analysis of part '{}' at refinement {}", def.name, r + 1))?;
     let notes = vec![format!("discretization estimate: the part regenerated at refinement {}", r + 1)];
-    Ok(Prepared { ctx, coarse, fine, mesh, fmax_hz, notes })
+    let mut fine_ctx = PartContext::new(&fine_def)?;
+    // The same physical effect on the refined part: band widths from the nominal element size.
+    fine_ctx.axial_element = ctx.axial_element;
+    Ok(Prepared { ctx, coarse, fine, fine_ctx: Some(fine_ctx), mesh, fmax_hz, notes })
 }
 
 /// Prepare a user's mesh (any origin) for diagnosis up to `fmax_meas_hz`. The refined model is
@@ -215,7 +227,7 @@ pub fn prepare_mesh(mesh: &crate::mesh::Mesh, name: &str, fmax_meas_hz: f64) -> 
             ctx.axis[0], ctx.axis[1], ctx.axis[2], ctx.centre[0], ctx.centre[1], ctx.centre[2], ctx.z_min, ctx.z_max, ctx.outer_diameter, ctx.wall
         ),
     ];
-    Ok(Prepared { ctx, coarse, fine, mesh: mesh.clone(), fmax_hz, notes })
+    Ok(Prepared { ctx, coarse, fine, fine_ctx: None, mesh: mesh.clone(), fmax_hz, notes })
 }
 
 fn effect_params(ctx: &PartContext, e: EffectKind, v: &[f64], s: &[Option<f64>]) -> EffectReport {
@@ -262,6 +274,19 @@ fn effect_params(ctx: &PartContext, e: EffectKind, v: &[f64], s: &[Option<f64>])
     EffectReport { name: e.name().into(), parameters: p, uncertainty: u, location, alternative_location: None }
 }
 
+/// A problem whose discretization correction is measured at a fit's values: the effect applied
+/// to the refined part and to the diagnosed one, c_i = f_refined / f_coarse per paired mode (and
+/// the mass ratio); noise and sigma unchanged. Two model evaluations (one refined).
+fn recorrected<'a>(prob: &Problem<'a>, fine_ctx: &PartContext, f: &Fit) -> anyhow::Result<Problem<'a>> {
+    let coarse = prob.eval(&f.effects, &f.values)?;
+    let fine = gap::evaluate_modes(&fine_ctx.build(&f.effects, &f.values)?, prob.n_modes)?;
+    let ic = pair_with(&prob.targets, &coarse)?;
+    let jf = pair_with(&prob.targets, &fine)?;
+    let correction = ic.iter().zip(&jf).map(|(&c, &j)| fine.modes[j].frequency_hz / coarse.modes[c].frequency_hz).collect();
+    let mass = prob.mass.map(|(m, s, _)| (m, s, fine.mass_kg / coarse.mass_kg));
+    Ok(Problem { ctx: prob.ctx, targets: prob.targets.clone(), correction, sigma: prob.sigma.clone(), mass, fmax_hz: prob.fmax_hz, n_modes: prob.n_modes, evaluations: 0.into() })
+}
+
 fn label(effects: &[EffectKind]) -> String {
     if effects.is_empty() { "none".into() } else { effects.iter().map(|e| e.name()).collect::<Vec<_>>().join(" + ") }
 }
@@ -276,7 +301,9 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         anyhow::bail!("noise {} % must be positive", opts.noise_pct);
     }
     let ctx = &prep.ctx;
-    let tg = targets(&meas.modes);
+    let map = gap::shape_map(&meas.modes, &prep.mesh);
+    let mut tg = targets(&meas.modes);
+    let reordered = map.as_ref().map(|m| gap::orders_by_mac(&mut tg, &meas.modes, &prep.coarse, m)).unwrap_or(0);
     let idx_c = pair_with(&tg, &prep.coarse).context("pairing the measured modes with the nominal model")?;
     let idx_f = pair_with(&tg, &prep.fine).context("pairing the measured modes with the refined nominal model")?;
     let sig_n = opts.noise_pct / 100.0;
@@ -304,7 +331,6 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     let (r0, err0) = prob.residuals(&prep.coarse, None)?;
     let n = r0.len();
     let chi0: f64 = r0.iter().map(|x| x * x).sum();
-    let map = gap::shape_map(&meas.modes, &prep.mesh);
     let (macs0, comac) = gap::shape_correlation(&meas.modes, &tg, &idx_c, &prep.coarse, map.as_ref());
     let mut rows = Vec::new();
     let mut raw = Vec::new();
@@ -345,7 +371,13 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     log(format!("nominal chi2 {chi0:.2} for {n} residuals (threshold {threshold:.2})"));
 
     let mut fits: Vec<Fit> = Vec::new();
+    // Problems with a correction re-measured at a candidate's fitted values, and which fit uses one.
+    let mut extra: Vec<Problem> = Vec::new();
+    let mut fit_prob: Vec<Option<usize>> = Vec::new();
     let mut notes = prep.notes.clone();
+    if reordered > 0 {
+        notes.push(format!("{reordered} measured mode(s) paired by MAC within their type instead of by rank (a mode of that type is missing from the measurement or out of order)"));
+    }
     let none_entry = RankEntry { effects: vec![], gap_after: gap_before, score: ranking::score(chi0, n, 0), chi2: chi0, parameters: vec![] };
     let mut ranking_list = vec![(none_entry, None::<usize>)];
     let fit_opts = FitOptions { good_enough_chi2: threshold, ..opts.fit.clone() };
@@ -354,13 +386,38 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
             match fit::fit(&prob, &[e], None, None, &fit_opts) {
                 Ok(f) => {
                     log(format!("{}: chi2 {:.2}", e.name(), f.chi2));
-                    fits.push(f)
+                    fits.push(f);
+                    fit_prob.push(None);
                 }
                 Err(err) => notes.push(format!("{} could not be fitted: {err:#}", e.name())),
             }
         }
         let mut singles: Vec<usize> = (0..fits.len()).collect();
         singles.sort_by(|&a, &b| fits[a].chi2.total_cmp(&fits[b].chi2));
+        if let Some(fctx) = prep.fine_ctx.as_ref()
+            && opts.recorrect_top > 0
+            && singles.first().is_some_and(|&i| fits[i].chi2 > threshold)
+        {
+            for &i in singles.iter().take(opts.recorrect_top) {
+                let f = fits[i].clone();
+                match recorrected(&prob, fctx, &f) {
+                    Ok(p2) => {
+                        let g = fit::fit(&p2, &f.effects, Some(&f.values), None, &FitOptions { max_iterations: 4, ..fit_opts.clone() });
+                        match g {
+                            Ok(g) => {
+                                log(format!("{}: chi2 {:.2} -> {:.2} with the discretization correction at the fitted model", label(&f.effects), f.chi2, g.chi2));
+                                fits[i] = g;
+                                extra.push(p2);
+                                fit_prob[i] = Some(extra.len() - 1);
+                            }
+                            Err(err) => notes.push(format!("{}: refit with the correction at the fitted model failed: {err:#}", label(&f.effects))),
+                        }
+                    }
+                    Err(err) => notes.push(format!("{}: discretization at the fitted model not estimated: {err:#}", label(&f.effects))),
+                }
+            }
+            singles.sort_by(|&a, &b| fits[a].chi2.total_cmp(&fits[b].chi2));
+        }
         // A pair can only beat a single effect that reaches the noise by a hair (it pays ln n
         // per extra parameter): pairs are tried only when no single effect explains the gap.
         let best_single = singles.first().map(|&i| fits[i].chi2).unwrap_or(f64::INFINITY);
@@ -382,7 +439,8 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
             match fit::fit(&prob, &effs, Some(&start), None, &fit_opts) {
                 Ok(f) => {
                     log(format!("{}: chi2 {:.2}", label(&effs), f.chi2));
-                    fits.push(f)
+                    fits.push(f);
+                    fit_prob.push(None);
                 }
                 Err(err) => notes.push(format!("{} could not be fitted: {err:#}", label(&effs))),
             }
@@ -418,7 +476,8 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     let mut holdout = None;
     if let Some(w) = winner {
         let freqs: Vec<f64> = tg.iter().map(|t| t.frequency_hz).collect();
-        let check = |f: &Fit| -> Option<Holdout> {
+        let pr = |i: usize| -> &Problem { fit_prob[i].map(|k| &extra[k]).unwrap_or(&prob) };
+        let check = |f: &Fit, prob: &Problem| -> Option<Holdout> {
             let rows_out = ranking::holdout_rows(&freqs, f.k);
             if rows_out.is_empty() {
                 return None;
@@ -430,11 +489,11 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
             let passed = rows_out.iter().zip(&pred).zip(&before).all(|((&i, &p), &b)| p.abs() <= 3.0 * 100.0 * prob.sigma[i] || p.abs() <= 0.5 * b.abs());
             Some(Holdout { measured_hz: rows_out.iter().map(|&i| freqs[i]).collect(), predicted_error_pct: pred, error_before_pct: before, passed })
         };
-        holdout = check(&fits[w]);
+        holdout = check(&fits[w], pr(w));
         if fits[w].effects.len() > 1 && holdout.as_ref().is_some_and(|h| !h.passed) {
             // The pair predicts held-out modes badly: fall back to the best single that passes.
             if let Some((_, Some(s))) = ranking_list.iter().find(|x| x.1.is_some_and(|i| fits[i].effects.len() == 1)) {
-                let hs = check(&fits[*s]);
+                let hs = check(&fits[*s], pr(*s));
                 if hs.as_ref().is_none_or(|h| h.passed) {
                     notes.push(format!("the best pair '{}' failed the hold-out check; the best single effect is reported", label(&fits[w].effects)));
                     winner = Some(*s);
@@ -453,7 +512,8 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         let zm = ctx.z_min + ctx.z_max - z;
         if (zm - z).abs() > ctx.band_width() {
             start[li][1] = zm;
-            if let Ok(g) = fit::fit(&prob, &fits[w].effects, Some(&start), None, &fit_opts)
+            let wp = fit_prob[w].map(|k| &extra[k]).unwrap_or(&prob);
+            if let Ok(g) = fit::fit(wp, &fits[w].effects, Some(&start), None, &fit_opts)
                 && (g.values[li][1] - z).abs() > ctx.band_width()
             {
                 if g.chi2 < fits[w].chi2 {
@@ -518,7 +578,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         diagnosis: DiagnosisResult { effects, gap_after, shrink_pct, errors_after_pct: errors_after, remaining, holdout },
         ranking: ranking_out,
         notes,
-        evaluations: prob.evaluations.load(std::sync::atomic::Ordering::Relaxed),
+        evaluations: prob.evaluations.load(std::sync::atomic::Ordering::Relaxed) + extra.iter().map(|p| p.evaluations.load(std::sync::atomic::Ordering::Relaxed)).sum::<usize>(),
         elapsed_s: t0.elapsed().as_secs_f64(),
     })
 }
@@ -598,8 +658,11 @@ pub fn diagnose_command(model: &Path, measured: &Path, effects: Option<&str>, no
     if !model.is_file() {
         return Err(crate::error::InputError::in_file(model, "cannot read: no such file").into());
     }
-    let meas = crate::updating::read_measurement(measured)?;
-    let d = match ext.as_str() {
+    let mut meas = crate::updating::read_measurement(measured)?;
+    // Identified modes (UFF 58 or 55) carry shapes but no types: type them from the shapes at
+    // the measured points, as the model's modes are typed, so pairing is by type and order.
+    let typed = if meas.modes.modes.iter().any(|m| m.mode_type.is_none() && !m.shape.is_empty()) { crate::ema::typing::type_measured(&mut meas.modes, None) } else { 0 };
+    let mut d = match ext.as_str() {
         "toml" => {
             let def = read_part_toml(model)?;
             diagnose(&def, &meas, &opts)?
@@ -622,6 +685,10 @@ pub fn diagnose_command(model: &Path, measured: &Path, effects: Option<&str>, no
             return Err(crate::error::InputError::in_file(model, format!("diagnose needs a part TOML or a mesh .inp (with *MATERIAL), got '.{ext}'; system TOMLs are not supported yet")).into());
         }
     };
+    if typed > 0 {
+        let kinds: Vec<&str> = meas.modes.modes.iter().map(|m| m.mode_type.as_deref().unwrap_or("?")).collect();
+        d.notes.push(format!("{typed} measured modes typed from their shapes at the measured points: {}", kinds.join(", ")));
+    }
     if let Some(j) = json_out {
         let text = serde_json::to_string_pretty(&d)?;
         crate::atomic_write::write_atomic(j, text.as_bytes()).with_context(|| format!("writing {}", j.display()))?;

@@ -234,6 +234,10 @@ pub struct IdentifiedMode {
     pub residues: Vec<Vec<Complex64>>,
     /// Number of stable poles in its cluster.
     pub stable_count: usize,
+    /// Relative standard deviation of the cluster's stable pole frequencies over the model
+    /// orders (0 for a single pole): how much the frequency moves with the model order, a
+    /// data-driven scale of the frequency uncertainty (noise and modelling both move it).
+    pub frequency_scatter: f64,
 }
 
 /// Rayleigh damping fitted to identified damping ratios.
@@ -456,12 +460,14 @@ pub fn identify(frfs: &FrfSet, opts: &IdentifyOptions) -> anyhow::Result<Identif
         }
     }
     let min_stable = if opts.min_stable > 0 { opts.min_stable } else { (opts.max_order / 4).max(3) };
-    let mut chosen: Vec<(Pole, usize)> = Vec::new();
+    let mut chosen: Vec<(Pole, usize, f64)> = Vec::new();
     for c in clusters.into_iter().filter(|c| c.len() >= min_stable) {
         let mut fs: Vec<f64> = c.iter().map(|x| x.1.f).collect();
         let mut zs: Vec<f64> = c.iter().map(|x| x.1.zeta).collect();
         let f = median(&mut fs);
         let zeta = median(&mut zs);
+        let fmean = fs.iter().sum::<f64>() / fs.len() as f64;
+        let scatter = if fs.len() > 1 { (fs.iter().map(|x| (x - fmean).powi(2)).sum::<f64>() / (fs.len() - 1) as f64).sqrt() / fmean } else { 0.0 };
         let wn = 2.0 * PI * f;
         let lambda = Complex64::new(-zeta * wn, wn * (1.0 - zeta * zeta).max(0.0).sqrt());
         let best = c.iter().max_by_key(|x| x.0).map(|x| x.1.l.clone()).unwrap_or_default();
@@ -469,17 +475,17 @@ pub fn identify(frfs: &FrfSet, opts: &IdentifyOptions) -> anyhow::Result<Identif
         if let Some(last) = chosen.last_mut() {
             if (last.0.f - f).abs() <= opts.tol_f * f {
                 if c.len() > last.1 {
-                    *last = (Pole { lambda, f, zeta, l: best }, c.len());
+                    *last = (Pole { lambda, f, zeta, l: best }, c.len(), scatter);
                 }
                 continue;
             }
         }
-        chosen.push((Pole { lambda, f, zeta, l: best }, c.len()));
+        chosen.push((Pole { lambda, f, zeta, l: best }, c.len(), scatter));
     }
     let lambdas: Vec<Complex64> = chosen.iter().map(|c| c.0.lambda).collect();
     let residues = lsfd(frfs, &sel, &lambdas, opts.residuals);
     let mut modes = Vec::new();
-    for (m, (p, count)) in chosen.iter().enumerate() {
+    for (m, (p, count, scatter)) in chosen.iter().enumerate() {
         let r = &residues[m];
         let iref = (0..ni).max_by(|&a, &b| {
             let na: f64 = r.iter().map(|row| row[a].norm_sqr()).sum();
@@ -493,7 +499,7 @@ pub fn identify(frfs: &FrfSet, opts: &IdentifyOptions) -> anyhow::Result<Identif
             let phi_d = (two_iwd * r[od][iref]).sqrt();
             shape.iter().map(|x| *x * two_iwd / phi_d).collect()
         });
-        modes.push(IdentifiedMode { frequency_hz: p.f, damping_ratio: p.zeta, pole: p.lambda, shape, shape_mass_normalized: mass, participation: p.l.clone(), residues: r.clone(), stable_count: *count });
+        modes.push(IdentifiedMode { frequency_hz: p.f, damping_ratio: p.zeta, pole: p.lambda, shape, shape_mass_normalized: mass, participation: p.l.clone(), residues: r.clone(), stable_count: *count, frequency_scatter: *scatter });
     }
     let rayleigh = rayleigh_fit(&modes.iter().map(|m| (2.0 * PI * m.frequency_hz, m.damping_ratio)).collect::<Vec<_>>());
     Ok(Identification { modes, stabilization: stab, rayleigh, band: (lo, hi), outputs: frfs.outputs.clone(), inputs: frfs.inputs.clone() })

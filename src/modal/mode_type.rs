@@ -149,6 +149,14 @@ const MAX_WAVE: usize = 8;
 /// the axial node count meaning). Nodes on the axis (r ~ 0) carry no harmonic information and
 /// are skipped for the tangential/radial split.
 pub fn classify(coords: &[[f64; 3]], u: &[f64], frame: &AxisFrame) -> ModeType {
+    classify_up_to(coords, u, frame, MAX_WAVE)
+}
+
+/// [`classify`] with harmonics up to `max_wave` only (at least 2): a sparse point set (M
+/// points around a station) aliases harmonic k onto M - k, so only wave numbers below M/2 may
+/// enter the energy split, or aliases would dilute the winning family's share.
+pub fn classify_up_to(coords: &[[f64; 3]], u: &[f64], frame: &AxisFrame, max_wave: usize) -> ModeType {
+    let max_wave = max_wave.clamp(2, MAX_WAVE);
     let n = coords.len();
     let cyl: Vec<(f64, f64, f64)> = coords.iter().map(|&p| frame.cylindrical(p)).collect();
     let (zmin, zmax) = cyl
@@ -205,7 +213,7 @@ pub fn classify(coords: &[[f64; 3]], u: &[f64], frame: &AxisFrame) -> ModeType {
         }
         let m = count[s] as f64;
         for c in 0..3 {
-            for k in 0..=MAX_WAVE {
+            for k in 0..=max_wave {
                 let norm = if k == 0 { 1.0 } else { 2.0 };
                 energy[c][k] += norm * (cos_sum[s][c][k].powi(2) + sin_sum[s][c][k].powi(2)) / m;
             }
@@ -216,7 +224,7 @@ pub fn classify(coords: &[[f64; 3]], u: &[f64], frame: &AxisFrame) -> ModeType {
     let longitudinal = energy[2][0];
     let radial = energy[0][0];
     let (mut best_oval, mut best_k) = (0.0, 2);
-    for k in 2..=MAX_WAVE {
+    for k in 2..=max_wave {
         let e = energy[0][k] + energy[1][k] + energy[2][k];
         if e > best_oval {
             best_oval = e;

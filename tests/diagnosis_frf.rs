@@ -31,3 +31,18 @@ fn frf_added_mass_is_named_located_and_explained() {
     assert!(r.gap_before_rms_pct > 1.0, "a 5 % ring mass must make a gap: {r:?}");
     assert!(r.shrink_pct >= 80.0, "shrink {} %", r.shrink_pct);
 }
+
+#[test]
+fn frf_thicker_wall_is_explained() {
+    // The outer surface 0.34 mm out (OD 40 -> 40.68 mm): with the nominal 4 mm radial element
+    // size a regenerated wall gets a second element layer, a jump of the model's own
+    // discretization; the effect must act continuously and the gap shrink by at least 80 %.
+    let bo = BenchOptions { effects: vec![EffectKind::YoungsModulus, EffectKind::OuterDiameter], ..Default::default() };
+    let setup = BenchSetup::new(&bo).unwrap();
+    let truth = Truth { effect: Some(EffectKind::OuterDiameter), values: vec![setup.nominal.outer_diameter + 0.00068] };
+    let mut rng = Rng::new(5);
+    let r = setup.case(0, &truth, &mut rng, &|l| eprintln!("{l}")).unwrap();
+    assert_eq!(r.diagnosed, "outer_diameter", "{r:?}");
+    assert!(r.gap_before_rms_pct > 1.0, "{r:?}");
+    assert!(r.shrink_pct >= 80.0, "shrink {} %", r.shrink_pct);
+}

@@ -95,8 +95,17 @@ pub struct ParamSpec {
 /// Where the nominal part comes from.
 #[derive(Debug, Clone)]
 pub enum PartSource {
-    /// A generated part (part TOML): geometry effects regenerate it.
-    Generated(PartDefinition),
+    /// A generated part (part TOML): effects regenerate it, except the outer diameter of a
+    /// stepped shaft, which morphs the generated mesh (regenerating with the new diameter
+    /// changes the element count through the wall, a jump of the discretization in the
+    /// parameter).
+    Generated {
+        /// The nominal definition.
+        def: PartDefinition,
+        /// Per node of the generated mesh: displacement per metre of outward motion of the
+        /// outer surface (as for a mesh).
+        outer_morph: Vec<[f64; 3]>,
+    },
     /// A user's mesh (`.inp`): geometry effects morph it.
     Mesh {
         /// The nominal mesh.
@@ -186,7 +195,7 @@ impl PartContext {
             material_name: m.name.clone(),
             youngs_modulus: m.youngs_modulus,
             density: m.density,
-            source: PartSource::Generated(def.clone()),
+            source: PartSource::Generated { def: def.clone(), outer_morph: outer_surface(&mesh, [0.0; 3], axis).morph },
             main_material,
             axis,
             centre: [0.0; 3],
@@ -325,17 +334,34 @@ impl PartContext {
     /// The mesh of the part with the effects applied (`values[i]` for `effects[i]`).
     pub fn build(&self, effects: &[EffectKind], values: &[Vec<f64>]) -> anyhow::Result<Mesh> {
         let mut mesh = match &self.source {
-            PartSource::Generated(def0) => {
+            PartSource::Generated { def: def0, outer_morph } => {
                 let mut def = def0.clone();
+                let mut dr = None;
                 for (e, v) in effects.iter().zip(values) {
                     match e {
                         EffectKind::YoungsModulus => def.materials[self.main_material].youngs_modulus *= v[0],
                         EffectKind::Density => def.materials[self.main_material].density *= v[0],
+                        // A stepped shaft moves every segment's outer surface: the morph of the
+                        // nominal mesh does exactly that, with the nominal element layout (its
+                        // radial counts come from the element size and would jump). A tube keeps
+                        // its radial count when regenerated; a core bit moves only its tube.
+                        EffectKind::OuterDiameter if matches!(def.geometry, PartGeometry::SteppedShaft(_)) => dr = Some(0.5 * (v[0] - self.outer_diameter)),
                         EffectKind::OuterDiameter => def = move_outer_surface(&def, 0.5 * (v[0] - self.outer_diameter))?,
                         _ => {}
                     }
                 }
-                generate(&def)?
+                let mut mesh = generate(&def)?;
+                if let Some(dr) = dr {
+                    if mesh.coords.len() != outer_morph.len() {
+                        anyhow::bail!("part '{}': the regenerated mesh has {} nodes, the nominal {}", self.name, mesh.coords.len(), outer_morph.len());
+                    }
+                    for (x, u) in mesh.coords.iter_mut().zip(outer_morph) {
+                        for d in 0..3 {
+                            x[d] += dr * u[d];
+                        }
+                    }
+                }
+                mesh
             }
             PartSource::Mesh { mesh: m0, outer_morph } => {
                 let mut mesh = m0.clone();

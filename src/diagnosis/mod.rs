@@ -46,6 +46,12 @@ pub struct DiagnoseOptions {
     /// an effect changes the model's own discretization error (a soft band, a ring mass), and
     /// the nominal correction would leave that change to a second effect.
     pub recorrect_top: usize,
+    /// Orders within a type from the MAC with the nominal model's shapes (`gap::orders_by_mac`)
+    /// instead of the rank. Off by default: against the benchmark it kept a missed mode from
+    /// shifting the pairing, but a 65-70 % stiffness loss changes the shapes so much that the
+    /// nominal MAC chose other partners than the rank, and the fits then shrank the gap by
+    /// 42-44 % instead of 96-100 %.
+    pub pair_by_mac: bool,
     /// Fit options.
     pub fit: FitOptions,
     /// Progress to stderr.
@@ -61,6 +67,7 @@ impl Default for DiagnoseOptions {
             discretization_share: 0.25,
             pairs_from_top: 3,
             recorrect_top: 2,
+            pair_by_mac: false,
             fit: FitOptions::default(),
             verbose: false,
         }
@@ -303,7 +310,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     let ctx = &prep.ctx;
     let map = gap::shape_map(&meas.modes, &prep.mesh);
     let mut tg = targets(&meas.modes);
-    let reordered = map.as_ref().map(|m| gap::orders_by_mac(&mut tg, &meas.modes, &prep.coarse, m)).unwrap_or(0);
+    let reordered = if opts.pair_by_mac { map.as_ref().map(|m| gap::orders_by_mac(&mut tg, &meas.modes, &prep.coarse, m)).unwrap_or(0) } else { 0 };
     let idx_c = pair_with(&tg, &prep.coarse).context("pairing the measured modes with the nominal model")?;
     let idx_f = pair_with(&tg, &prep.fine).context("pairing the measured modes with the refined nominal model")?;
     let sig_n = opts.noise_pct / 100.0;

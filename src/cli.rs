@@ -296,6 +296,43 @@ pub enum Command {
         #[command(flatten)]
         sys: SystemArgs,
     },
+    /// In-situ balancing (dissertation 7.2.1): linear run-ups as is and with a trial mass at
+    /// the crown rim give the imbalance from the 1x phasor at the first resonance (absolute
+    /// angle reference); a third run-up with the balancing mass checks that the first
+    /// resonance is gone: balance.json, balancing.png.
+    Balance {
+        /// System file (.toml).
+        system: PathBuf,
+        /// Imbalance (`[[imbalance]] name`) giving the plane and rim radius, default the first.
+        #[arg(long)]
+        imbalance: Option<String>,
+        /// Trial mass (kg) at the rim radius.
+        #[arg(long, default_value_t = 0.001)]
+        trial_mass: f64,
+        /// Trial mass angle (deg) from the plane's x axis (global x projected).
+        #[arg(long, default_value_t = 0.0)]
+        trial_angle: f64,
+        /// Secant steps after the trial run (one run-up each).
+        #[arg(long, default_value_t = 2)]
+        iterations: usize,
+        /// Start speed (rpm), default the model's speed range start.
+        #[arg(long)]
+        from: Option<f64>,
+        /// End speed (rpm), default the model's speed range end.
+        #[arg(long)]
+        to: Option<f64>,
+        /// Ramp duration (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// Time step (s), default 1 / (20 f_max).
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Output directory.
+        #[arg(long, default_value = "balance")]
+        out: PathBuf,
+        #[command(flatten)]
+        sys: SystemArgs,
+    },
     /// Simulated hammer test by nonlinear time integration: a force pulse at a sensor point,
     /// H1 FRFs of every sensor, one run per force (the FRF of a nonlinear model changes with
     /// the force): hammer.json, CSVs, hammer_frf_<sensor>.png.
@@ -577,6 +614,15 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             let s = crate::system::runup::run_runup(&solved, &opts, &out)?;
             println!("{}", crate::system::runup::format_summary(&s));
+            Ok(())
+        }
+        Command::Balance { system, imbalance, trial_mass, trial_angle, iterations, from, to, duration, dt, out, sys } => {
+            let so = sys.options();
+            let mut solved = crate::system::commands::solve(&system, &so, &|m: &str| eprintln!("{m}"))?;
+            let runup = crate::system::runup::RunupOptions { from_rpm: from, to_rpm: to, duration_s: duration, dt, plots: false, ..Default::default() };
+            let o = crate::system::balance::BalanceOptions { runup, imbalance, trial_mass_kg: trial_mass, trial_angle_deg: trial_angle, iterations, plots: true };
+            let r = crate::system::balance::balance(&mut solved, &so, &o, &out)?;
+            println!("{}", crate::system::balance::format_report(&r));
             Ok(())
         }
         Command::Hammer { system, at, force, width, rpm, duration, dt, nonlinear_connectors, exp_tau, out, sys } => {

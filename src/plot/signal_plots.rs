@@ -377,3 +377,27 @@ pub fn plot_frf(curves: &[FrfCurve], f_lo: f64, f_hi: f64, unit: &str, title: &s
         Ok(())
     })
 }
+
+/// Several labelled (x, y) curves on linear axes (y from 0), e.g. order amplitudes of two runs.
+pub fn plot_curves(series: &[(String, Vec<(f64, f64)>)], x_desc: &str, y_desc: &str, title: &str, path: &Path) -> anyhow::Result<()> {
+    let (x0, x1) = finite_range(series.iter().flat_map(|s| s.1.iter().map(|p| p.0))).ok_or_else(|| anyhow::anyhow!("curve plot: no data"))?;
+    let ymax = series.iter().flat_map(|s| s.1.iter().map(|p| p.1)).filter(|v| v.is_finite()).fold(0.0f64, f64::max);
+    let ymax = if ymax > 0.0 { ymax * 1.1 } else { 1.0 };
+    render_png(path, SIZE, |root| {
+        let mut ch = ChartBuilder::on(&root)
+            .caption(title, (FONT, 30))
+            .margin(20)
+            .x_label_area_size(60)
+            .y_label_area_size(100)
+            .build_cartesian_2d(x0..x1, 0.0..ymax)?;
+        ch.configure_mesh().x_desc(x_desc).y_desc(y_desc).y_label_formatter(&tick).label_style((FONT, 20)).axis_desc_style((FONT, 24)).draw()?;
+        for (i, (name, pts)) in series.iter().enumerate() {
+            let col = palette(i);
+            ch.draw_series(LineSeries::new(pts.iter().copied(), col.stroke_width(3)))?
+                .label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(3)));
+        }
+        ch.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font((FONT, 22)).position(SeriesLabelPosition::UpperLeft).draw()?;
+        Ok(())
+    })
+}

@@ -2,6 +2,7 @@
 //! rigid bodies and linearized connectors, and the linear analyses (modes at rest, Campbell
 //! diagrams, FRFs).
 
+pub mod balance;
 pub mod commands;
 pub mod linear;
 pub mod model;

@@ -24,7 +24,7 @@ fn balancing_mass_removes_the_first_resonance_and_keeps_the_tumble_one() {
     let dang = ((u[1] - uf[1] + 540.0) % 360.0) - 180.0;
     assert!(dang.abs() < 2.0, "identified angle {:.2} deg vs file {:.2} deg", u[1], uf[1]);
     let peak = |l: &str| r.peaks.iter().find(|p| p.label == l).unwrap_or_else(|| panic!("no peak {l}: {:?}", r.peaks));
-    // The forward whirl is what the imbalance drives: removed by > 50x (measured ~500x).
+    // The forward whirl is what the imbalance drives: removed by > 50x (measured 70.8x: its peak moves to 5025 rpm, away from the 5250 rpm where it is nulled).
     let f = peak("1x shaft forward whirl");
     assert!(f.reduction_factor > 50.0, "forward 1x whirl only reduced {:.1}x", f.reduction_factor);
     // The tip's vertical 1x order (forward + backward whirl of the anisotropic support): > 10x.

@@ -176,7 +176,7 @@ pub fn balance(solved: &mut Solved, sys_opts: &SystemOptions, opts: &BalanceOpti
     let rotor = fr.name.clone();
     // The file's imbalance in this plane: every point mass of the same rotor, projected.
     let file_u: c64 = pms.iter().filter(|p| p.attach.body == base.attach.body).map(|p| plane.phasor(p.at, p.mass)).sum();
-    let (ix, iy) = orbit_sensors(solved).ok_or_else(|| InputError::in_file(&file, "balance: needs an orthogonal lateral sensor pair at one point (x, y)".to_string()))?;
+    let (ix, iy) = super::runup::orbit_pair(&solved.model).ok_or_else(|| InputError::in_file(&file, "balance: needs an orthogonal lateral sensor pair at one point (x, y)".to_string()))?;
 
     let run = |s: &Solved| -> anyhow::Result<RunupResult> { runup::simulate(s, &opts.runup) };
     let n_ramp = |r: &RunupResult| ((r.summary.duration_s / r.dt_out).floor() as usize + 1).min(r.rpm_ref.len());
@@ -281,22 +281,6 @@ pub fn balance(solved: &mut Solved, sys_opts: &SystemOptions, opts: &BalanceOpti
     report.files.push(p.display().to_string());
     crate::atomic_write::write_atomic(&p, serde_json::to_string_pretty(&report)?.as_bytes()).map_err(|e| anyhow::anyhow!("cannot write '{}': {e}", p.display()))?;
     Ok(report)
-}
-
-/// Orthogonal lateral sensor pair at one point with x cross y along the reference axis.
-fn orbit_sensors(s: &Solved) -> Option<(usize, usize)> {
-    let model = &s.model;
-    let e = model.frames[model.reference].spin_axis?;
-    let ss = &model.sensors;
-    for i in 0..ss.len() {
-        for j in 0..ss.len() {
-            let (a, b) = (&ss[i], &ss[j]);
-            if i != j && (a.at - b.at).norm() < 1e-9 && a.relative_to == b.relative_to && a.direction.dot(&b.direction).abs() < 1e-6 && a.direction.cross(&b.direction).dot(&e) > 0.99 {
-                return Some((i, j));
-            }
-        }
-    }
-    None
 }
 
 /// Phasor block: about 0.3 s of output samples, a power of two (as the run-up's order analysis).

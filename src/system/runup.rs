@@ -611,7 +611,7 @@ fn curve_peak(c: &[(f64, f64)]) -> (f64, f64) {
 
 /// The sensor pair (x, y) at one point, orthogonal and lateral, with x cross y along the
 /// reference spin axis (forward whirl positive).
-fn orbit_pair(model: &SystemModel) -> Option<(usize, usize)> {
+pub(crate) fn orbit_pair(model: &SystemModel) -> Option<(usize, usize)> {
     let e = model.frames[model.reference].spin_axis?;
     let ss = &model.sensors;
     for i in 0..ss.len() {

@@ -338,6 +338,12 @@ pub enum Command {
         /// Output directory.
         #[arg(long, default_value = "balance")]
         out: PathBuf,
+        /// Balance on nonlinear run-ups (free spin through the drive) instead of the linear one.
+        #[arg(long)]
+        nonlinear: bool,
+        /// With --nonlinear: connectors evaluated nonlinearly (comma separated), e.g. chuck_clamp.
+        #[arg(long, value_delimiter = ',')]
+        nonlinear_connectors: Vec<String>,
         #[command(flatten)]
         sys: SystemArgs,
     },
@@ -493,6 +499,10 @@ pub struct SystemArgs {
     /// Cache directory of superelements.
     #[arg(long, default_value = "reductions/cache")]
     pub cache: PathBuf,
+    /// Edit the system file before loading: PATH=VALUE with the study parameter paths, e.g.
+    /// `--set connector.chuck_clamp.preload=2500 --set imbalance.crown.mass=0.01` (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub set: Vec<String>,
 }
 
 impl SystemArgs {
@@ -503,6 +513,7 @@ impl SystemArgs {
             without: self.without.clone(),
             stress_stiffening: if self.stress_stiffening { Some(true) } else { None },
             modes: self.modes,
+            set: self.set.clone(),
         }
     }
 }
@@ -624,11 +635,14 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             println!("{}", crate::system::runup::format_summary(&s));
             Ok(())
         }
-        Command::Balance { system, imbalance, trial_mass, trial_angle, iterations, from, to, duration, dt, out, sys } => {
+        Command::Balance { system, imbalance, trial_mass, trial_angle, iterations, from, to, duration, dt, out, nonlinear, nonlinear_connectors, sys } => {
+            if !nonlinear && !nonlinear_connectors.is_empty() {
+                return Err(crate::error::InputError::Entity("--nonlinear-connectors needs --nonlinear".into()).into());
+            }
             let so = sys.options();
             let mut solved = crate::system::commands::solve(&system, &so, &|m: &str| eprintln!("{m}"))?;
             let runup = crate::system::runup::RunupOptions { from_rpm: from, to_rpm: to, duration_s: duration, dt, plots: false, ..Default::default() };
-            let o = crate::system::balance::BalanceOptions { runup, imbalance, trial_mass_kg: trial_mass, trial_angle_deg: trial_angle, iterations, plots: true };
+            let o = crate::system::balance::BalanceOptions { runup, imbalance, trial_mass_kg: trial_mass, trial_angle_deg: trial_angle, iterations, plots: true, nonlinear: nonlinear.then(|| crate::system::nonlinear::NonlinearOptions { nonlinear_connectors, ..Default::default() }) };
             let r = crate::system::balance::balance(&mut solved, &so, &o, &out)?;
             println!("{}", crate::system::balance::format_report(&r));
             Ok(())

@@ -326,11 +326,45 @@ fn contact_runup_of_the_default_model_passes_both_resonances() {
     for (n, l) in [(shaft, shaft_lin), (sleeve, sleeve_lin)] {
         assert!(n < 1.005 * l && n > 0.94 * l, "{n} vs linear {l} rpm");
     }
-    // The pair states are really switching: pins lift off near the shaft resonance and bore
-    // pairs close (roll of the connecting end), with slip.
+    // Normal clamping (the serial product, dissertation 7.3): the preloaded pins hold the bit
+    // through both resonances. A seat node may unload at the resonance peaks (the pressure
+    // moves across the pin face) but no pin lifts off as a whole and the bit never touches
+    // the bore: it does not tilt in the chuck.
     let c = &r.contact[0];
     assert_eq!(c.steps, r.stats.steps);
-    assert!(c.min_seats_closed < c.seat_pairs && c.max_surface_closed > 0 && c.steps_with_slip > 0, "{c:?}");
+    assert_eq!(c.pins, 3, "{c:?}");
+    assert_eq!(c.max_pins_lifted, 0, "a pin lifted off in normal operation: {c:?}");
+    assert_eq!(c.max_surface_closed, 0, "the bit touched the bore: {c:?}");
+    assert!(c.min_seats_closed as f64 >= 0.75 * c.seat_pairs as f64, "{c:?}");
+}
+
+#[test]
+fn reduced_preload_and_added_imbalance_tilt_the_bit_with_a_jump() {
+    // Dissertation 7.4.3 (Fig. 7.12, 7.14): the chuck's preload cut to a quarter, an added
+    // imbalance mass at the crown (8 g instead of 2 g) and the chuck's radial play at 0.3 mm.
+    // Below the critical speed the imbalance moment exceeds the clamp, a pin lifts off and the
+    // bit tilts in the chuck until the play is used up: the tip amplitude jumps within a few
+    // revolutions (measured 3.2x in 7 revolutions at 4280 rpm; the thesis: about 4x in two
+    // revolutions) and the drive loses speed.
+    use rotorcms::system::{chuck_events, nonlinear};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let set = ["connector.chuck_clamp.preload=2500", "connector.disk_spring_pack.preload=2500", "imbalance.crown.mass=0.008", "connector.chuck_clamp.clearance=3e-4"];
+    let so = SystemOptions { cache_dir: root.join("reductions/cache"), set: set.iter().map(|x| x.to_string()).collect(), ..Default::default() };
+    let mut s = solve(&root.join("substructures/coring_tool.toml"), &so, &|_: &str| {}).unwrap();
+    let ro = RunupOptions { plots: false, from_rpm: Some(3000.0), to_rpm: Some(6000.0), duration_s: 5.0, ..Default::default() };
+    let no = NonlinearOptions { runup: ro, nonlinear_connectors: vec!["chuck_clamp".into()], ..Default::default() };
+    let r = nonlinear::simulate(&mut s, &no).unwrap();
+    assert!(r.failure.is_none(), "{:?}", r.failure);
+    let ev = chuck_events::chuck_events(&s.model, &r);
+    eprintln!("{}; {:?}", r.stats, ev);
+    let e = &ev[0];
+    let crit = 4900.0; // forward 1x peak of the linear run-up with this imbalance (rpm)
+    let rpm = e.first_lift_rpm.expect("a pin must lift off");
+    assert!(rpm < 0.95 * crit, "lift-off at {rpm} rpm, not below the critical speed");
+    let jump = e.jump_ratio.unwrap();
+    assert!(jump > 2.5, "tip amplitude jump {jump:.2}x");
+    assert!(e.jump_revolutions.unwrap() <= 10.0, "{:?} revolutions", e.jump_revolutions);
+    assert!(r.contact[0].max_surface_closed > 0, "the tilted bit must reach the bore (play used up)");
 }
 
 #[test]

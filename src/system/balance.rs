@@ -32,11 +32,15 @@ pub struct BalanceOptions {
     pub iterations: usize,
     /// Write balancing.png (order amplitudes before / after) into the output directory.
     pub plots: bool,
+    /// Balance on nonlinear run-ups (free spin through the drive, these connectors evaluated
+    /// nonlinearly, e.g. the chuck contact) instead of the linear one; its `runup` field is
+    /// replaced by `runup` above.
+    pub nonlinear: Option<super::nonlinear::NonlinearOptions>,
 }
 
 impl Default for BalanceOptions {
     fn default() -> Self {
-        BalanceOptions { runup: RunupOptions { plots: false, ..Default::default() }, imbalance: None, trial_mass_kg: 0.001, trial_angle_deg: 0.0, iterations: 2, plots: true }
+        BalanceOptions { runup: RunupOptions { plots: false, ..Default::default() }, imbalance: None, trial_mass_kg: 0.001, trial_angle_deg: 0.0, iterations: 2, plots: true, nonlinear: None }
     }
 }
 
@@ -178,7 +182,19 @@ pub fn balance(solved: &mut Solved, sys_opts: &SystemOptions, opts: &BalanceOpti
     let file_u: c64 = pms.iter().filter(|p| p.attach.body == base.attach.body).map(|p| plane.phasor(p.at, p.mass)).sum();
     let (ix, iy) = super::runup::orbit_pair(&solved.model).ok_or_else(|| InputError::in_file(&file, "balance: needs an orthogonal lateral sensor pair at one point (x, y)".to_string()))?;
 
-    let run = |s: &Solved| -> anyhow::Result<RunupResult> { runup::simulate(s, &opts.runup) };
+    let run = |s: &mut Solved| -> anyhow::Result<RunupResult> {
+        match &opts.nonlinear {
+            None => runup::simulate(s, &opts.runup),
+            Some(no) => {
+                let no = super::nonlinear::NonlinearOptions { runup: opts.runup.clone(), ..no.clone() };
+                let r = super::nonlinear::simulate(s, &no)?;
+                if let Some(f) = r.failure {
+                    anyhow::bail!("balance: nonlinear run-up failed: {f}");
+                }
+                Ok(r.run)
+            }
+        }
+    };
     let n_ramp = |r: &RunupResult| ((r.summary.duration_s / r.dt_out).floor() as usize + 1).min(r.rpm_ref.len());
     // Run 0 and its resonance (peak of the forward 1x whirl over a grid).
     let r0 = run(solved)?;

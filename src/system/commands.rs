@@ -18,6 +18,37 @@ pub struct SystemOptions {
     pub stress_stiffening: Option<bool>,
     /// Number of system modes (override of `[analysis] modes`).
     pub modes: Option<usize>,
+    /// Edits of the system file before it is loaded (`--set PATH=VALUE`, the parameter paths
+    /// of studies: `connector.chuck_clamp.preload=2500`, `imbalance.crown.mass=0.01`).
+    pub set: Vec<String>,
+}
+
+/// The system file's text with the `--set PATH=VALUE` edits applied (the file's own text when
+/// there are none). Errors name the edit and the file.
+pub fn edited_text(path: &Path, set: &[String]) -> anyhow::Result<String> {
+    let text = std::fs::read_to_string(path).map_err(|e| InputError::in_file(path, format!("cannot read: {e}")))?;
+    if set.is_empty() {
+        return Ok(text);
+    }
+    let mut tree: toml::Table = toml::from_str(&text).map_err(|e| InputError::in_file(path, e.message().to_string()))?;
+    for s in set {
+        let bad = |m: String| anyhow::Error::from(InputError::Entity(format!("--set '{s}' on {}: {m}", path.display())));
+        let (p, v) = s.split_once('=').ok_or_else(|| bad("expected PATH=VALUE".into()))?;
+        let fp = crate::study::apply::parse_path(p.trim()).map_err(bad)?;
+        if fp.is_mesh {
+            return Err(bad("mesh parameters need a study (the part is re-reduced)".into()));
+        }
+        let vt = v.trim();
+        let num = |t: &str| t.trim().parse::<f64>().ok().filter(|x| x.is_finite());
+        let value = if let Some(inner) = vt.strip_prefix('[').and_then(|t| t.strip_suffix(']')) {
+            let xs: Option<Vec<f64>> = inner.split(',').map(num).collect();
+            crate::study::spec::ParamValue::Array(xs.ok_or_else(|| bad(format!("'{vt}' is not an array of finite numbers")))?)
+        } else {
+            crate::study::spec::ParamValue::Num(num(vt).ok_or_else(|| bad(format!("'{vt}' is not a finite number")))?)
+        };
+        crate::study::apply::apply(&mut tree, &fp, &value, false).map_err(bad)?;
+    }
+    Ok(toml::to_string(&tree)?)
 }
 
 /// A loaded, assembled and modally solved system.
@@ -35,7 +66,11 @@ pub struct Solved {
 /// Load, assemble and solve the modes at rest.
 pub fn solve(path: &Path, opts: &SystemOptions, progress: &dyn Fn(&str)) -> anyhow::Result<Solved> {
     let t0 = std::time::Instant::now();
-    let model = SystemModel::load(path, &opts.cache_dir, opts.variant.as_deref(), progress)?;
+    let model = if opts.set.is_empty() {
+        SystemModel::load(path, &opts.cache_dir, opts.variant.as_deref(), progress)?
+    } else {
+        SystemModel::from_str(&edited_text(path, &opts.set)?, path, &opts.cache_dir, opts.variant.as_deref(), progress)?
+    };
     let t1 = t0.elapsed().as_secs_f64();
     let (sys, basis, [ta, tm]) = solve_loaded(&model, opts, progress)?;
     Ok(Solved { model, sys, basis, timing_s: [t1, ta, tm] })

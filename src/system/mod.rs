@@ -3,6 +3,7 @@
 //! diagrams, FRFs).
 
 pub mod balance;
+pub mod chuck_events;
 pub mod commands;
 pub mod linear;
 pub mod model;

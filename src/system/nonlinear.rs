@@ -117,6 +117,8 @@ struct NlContact {
     last_load: Vec<f64>,
     /// Pair states over the accepted steps.
     hist: ContactHistory,
+    /// Pin of each pair (seat pairs only), from the pairs' angular positions about the clamp axis.
+    pin_of: Vec<Option<usize>>,
 }
 
 /// Pair states of a contact set over the accepted steps of a run (runup.json `contact`): when
@@ -145,6 +147,20 @@ pub struct ContactHistory {
     pub max_surface_closed_at_s: f64,
     /// Steps with at least one slipping pair.
     pub steps_with_slip: usize,
+    /// Pins found among the seat pairs (clusters of seat nodes by angle about the clamp axis).
+    pub pins: usize,
+    /// Most pins lifted off at once (a pin is lifted when every seat pair of it is open: the
+    /// clamp no longer holds it, the bit tilts about the other pins).
+    pub max_pins_lifted: usize,
+    /// Steps with at least one pin lifted.
+    pub steps_pin_lifted: usize,
+    /// First and last time a pin was lifted (s); None if the clamp held every pin.
+    pub pin_lifted_from_s: Option<f64>,
+    /// Last time a pin was lifted (s).
+    pub pin_lifted_until_s: Option<f64>,
+    /// (time, pins lifted) at every change of the lifted count (for the chuck events).
+    #[serde(skip)]
+    pub pin_timeline: Vec<(f64, usize)>,
 }
 
 impl ContactHistory {
@@ -166,6 +182,65 @@ impl ContactHistory {
         }
         self.steps_with_slip += usize::from(slipping > 0);
     }
+
+    fn record_pins(&mut self, t: f64, lifted: usize) {
+        if self.pin_timeline.last().map(|x| x.1) != Some(lifted) && !(self.pin_timeline.is_empty() && lifted == 0) {
+            self.pin_timeline.push((t, lifted));
+        }
+        self.max_pins_lifted = self.max_pins_lifted.max(lifted);
+        if lifted > 0 {
+            self.steps_pin_lifted += 1;
+            self.pin_lifted_from_s.get_or_insert(t);
+            self.pin_lifted_until_s = Some(t);
+        }
+    }
+}
+
+/// Pins of a contact set: the seat pairs grouped by their angle about the clamp axis (the
+/// normal of the seats) around the seat nodes' centroid; a gap of more than 20 degrees between
+/// neighbouring angles starts a new pin.
+fn pins_of_seats(pairs: &[NlPair]) -> (Vec<Option<usize>>, usize) {
+    use crate::connectors::chuck_contact::PairKind;
+    let seats: Vec<usize> = (0..pairs.len()).filter(|&i| pairs[i].law.kind == PairKind::Seat).collect();
+    let mut pin_of = vec![None; pairs.len()];
+    if seats.is_empty() {
+        return (pin_of, 0);
+    }
+    let e = pairs[seats[0]].law.normal.normalize();
+    let c = seats.iter().map(|&i| pairs[i].node).sum::<Vector3<f64>>() / seats.len() as f64;
+    // Any unit vector normal to e.
+    let a = if e.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let u = (a - e * e.dot(&a)).normalize();
+    let w = e.cross(&u);
+    let mut ang: Vec<(f64, usize)> = seats
+        .iter()
+        .map(|&i| {
+            let d = pairs[i].node - c;
+            (d.dot(&w).atan2(d.dot(&u)), i)
+        })
+        .collect();
+    ang.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let gap = 20f64.to_radians();
+    let mut pin = 0usize;
+    let mut first_break = None;
+    for k in 0..ang.len() {
+        if k > 0 && ang[k].0 - ang[k - 1].0 > gap {
+            pin += 1;
+            first_break.get_or_insert(k);
+        }
+        pin_of[ang[k].1] = Some(pin);
+    }
+    let mut n = pin + 1;
+    // The cluster that wraps through +-pi is one pin.
+    if n > 1 && ang[0].0 + 2.0 * std::f64::consts::PI - ang[ang.len() - 1].0 <= gap {
+        for v in pin_of.iter_mut().flatten() {
+            if *v == pin {
+                *v = 0;
+            }
+        }
+        n -= 1;
+    }
+    (pin_of, n)
 }
 
 impl NlContact {
@@ -626,7 +701,7 @@ impl NonlinearProblem {
         }
         let mut contacts = Vec::new();
         for cs in &nl_contacts {
-            let pairs = cs
+            let pairs: Vec<NlPair> = cs
                 .pairs
                 .iter()
                 .map(|p| {
@@ -649,8 +724,9 @@ impl NonlinearProblem {
                 })
                 .collect();
             let seat_pairs = cs.pairs.iter().filter(|p| p.law.kind == crate::connectors::chuck_contact::PairKind::Seat).count();
-            let hist = ContactHistory { name: cs.name.clone(), seat_pairs, ..Default::default() };
-            contacts.push(NlContact { name: cs.name.clone(), pairs, last_load: vec![0.0; m], hist });
+            let (pin_of, pins) = pins_of_seats(&pairs);
+            let hist = ContactHistory { name: cs.name.clone(), seat_pairs, pins, ..Default::default() };
+            contacts.push(NlContact { name: cs.name.clone(), pairs, last_load: vec![0.0; m], hist, pin_of });
         }
         let mut spin_k_drive = 0.0;
         let drive = match &drive_p {
@@ -1068,7 +1144,8 @@ impl DynamicProblem for NonlinearProblem {
         }
         for cs in &mut self.contacts {
             let (mut seats, mut surf, mut slip) = (0, 0, 0);
-            for p in &mut cs.pairs {
+            let mut pin_closed = vec![false; cs.hist.pins];
+            for (ip, p) in cs.pairs.iter_mut().enumerate() {
                 if NlContact::open(p, &q[..m]) {
                     p.law.commit(&NlContact::rel(p, &q[..m], &v[..m]));
                     continue;
@@ -1076,6 +1153,9 @@ impl DynamicProblem for NonlinearProblem {
                 let rel = NlContact::rel(p, &q[..m], &v[..m]);
                 let st = p.law.evaluate(&rel).state;
                 if !st.lifted_off {
+                    if let Some(k) = cs.pin_of[ip] {
+                        pin_closed[k] = true;
+                    }
                     match p.law.kind {
                         crate::connectors::chuck_contact::PairKind::Seat => seats += 1,
                         crate::connectors::chuck_contact::PairKind::Surface => surf += 1,
@@ -1085,6 +1165,7 @@ impl DynamicProblem for NonlinearProblem {
                 p.law.commit(&rel);
             }
             cs.hist.record(t, seats, surf, slip);
+            cs.hist.record_pins(t, pin_closed.iter().filter(|c| !**c).count());
         }
     }
 
@@ -1334,6 +1415,7 @@ pub fn run_nonlinear_runup(solved: &mut Solved, opts: &NonlinearOptions, out: &P
         o.insert("speed_drop".into(), serde_json::to_value(&res.speed_drop)?);
         if !res.contact.is_empty() {
             o.insert("contact".into(), serde_json::to_value(&res.contact)?);
+            o.insert("chuck_events".into(), serde_json::to_value(super::chuck_events::chuck_events(&solved.model, &res))?);
         }
         o.insert("reduced_model".into(), res.info.clone());
         o.insert("failure".into(), res.failure.clone().map(serde_json::Value::String).unwrap_or(serde_json::Value::Null));

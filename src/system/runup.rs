@@ -625,6 +625,17 @@ pub(crate) fn orbit_pair(model: &SystemModel) -> Option<(usize, usize)> {
     None
 }
 
+/// An absolute sensor (no `relative_to`) at the point of the orbit pair, when the pair itself
+/// is relative: the tip seen from the ground.
+pub(crate) fn absolute_twin(model: &SystemModel) -> Option<usize> {
+    let (ix, iy) = orbit_pair(model)?;
+    let ss = &model.sensors;
+    if ss[iy].relative_to.is_none() {
+        return None;
+    }
+    (0..ss.len()).find(|&k| k != ix && k != iy && ss[k].relative_to.is_none() && (ss[k].at - ss[iy].at).norm() < 1e-9)
+}
+
 /// Run the run-up and write `out/`: runup.csv (time, rpm and angle per rotor, every sensor),
 /// orders.csv, runup.json and (with `plots`) orders.png, waterfall.png, orbit.png, rpm.png.
 pub fn run_runup(solved: &Solved, opts: &RunupOptions, out: &Path) -> anyhow::Result<RunupSummary> {
@@ -701,14 +712,22 @@ pub fn write_outputs(solved: &Solved, opts: &RunupOptions, res: &RunupResult, ou
                     summary.files.push(p.display().to_string());
                 }
             }
-            let (a, b) = (rpm[0], rpm[rpm.len() - 1]);
-            let step = ((b - a).abs() / 140.0).max(1.0);
-            let wf = crate::signal::waterfall(&res.sensors[primary][..n_ramp], dt, rpm, a, b, step, order_block(dt), crate::signal::window::Window::Hann, Some(model.spec.analysis.f_max_hz))?;
-            if !wf.rpm.is_empty() {
-                let ks: Vec<f64> = orders.iter().map(|o| (o.1 * 1000.0).round() / 1000.0).collect();
-                let p = out.join("waterfall.png");
-                crate::plot::signal_plots::plot_waterfall(&wf, &ks, 60.0, "m", &format!("{}: waterfall of {name}", model.name), &p)?;
-                summary.files.push(p.display().to_string());
+            let mut shown = vec![(primary, "waterfall.png".to_string())];
+            // The absolute sensor at the orbit pair's point too (the dissertation's absolute
+            // waterfall shows mode-locking as a line at constant frequency).
+            if let Some(k) = absolute_twin(model) {
+                shown.push((k, format!("waterfall_{}.png", res.sensor_names[k])));
+            }
+            for (si, file) in shown {
+                let (a, b) = (rpm[0], rpm[rpm.len() - 1]);
+                let step = ((b - a).abs() / 140.0).max(1.0);
+                let wf = crate::signal::waterfall(&res.sensors[si][..n_ramp], dt, rpm, a, b, step, order_block(dt), crate::signal::window::Window::Hann, Some(model.spec.analysis.f_max_hz))?;
+                if !wf.rpm.is_empty() {
+                    let ks: Vec<f64> = orders.iter().map(|o| (o.1 * 1000.0).round() / 1000.0).collect();
+                    let p = out.join(file);
+                    crate::plot::signal_plots::plot_waterfall(&wf, &ks, 60.0, "m", &format!("{}: waterfall of {}", model.name, res.sensor_names[si]), &p)?;
+                    summary.files.push(p.display().to_string());
+                }
             }
         }
     }

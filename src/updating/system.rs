@@ -517,7 +517,7 @@ pub fn update_system_with(system: &Path, measured: &MeasuredModes, source: &Shap
         lo.push(l);
         hi.push(u);
     }
-    let mut sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), variant: popts.variant.clone(), without: popts.without.clone(), stress_stiffening: None, modes: popts.modes };
+    let mut sopts = SystemOptions { cache_dir: cache_dir.to_path_buf(), variant: popts.variant.clone(), without: popts.without.clone(), stress_stiffening: None, modes: popts.modes, set: Vec::new() };
     // The nominal model (parts from the cache) and the sensors of the measured shapes.
     let nominal_text = {
         tied_text(&base, &paths, &tied, &x0, &meshes, cache_dir).map_err(|e| InputError::in_file(params_file, format!("{e:#}")))?

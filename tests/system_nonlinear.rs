@@ -298,6 +298,9 @@ fn bad_nonlinear_inputs_name_the_file_and_the_entity() {
         (vec!["hammer", fs, "--at", "nosuch", "--force", "1", "--out", os], "nosuch"),
         (vec!["static", fs, "--at", "disk_x", "--force", "1", "--hold", "nobody", "--out", os], "nobody"),
         (vec!["runup", fs, "--prescribed-speed", "--out", os], "--nonlinear"),
+        (vec!["runup", fs, "--set", "connector.nosuch.stiffness=1", "--out", os], "nosuch"),
+        (vec!["runup", fs, "--set", "connector.shaft.stiffness", "--out", os], "PATH=VALUE"),
+        (vec!["runup", fs, "--set", "connector.shaft.stiffness=abc", "--out", os], "abc"),
     ] {
         let (ok, err) = run(&args);
         assert!(!ok, "{args:?} must fail");

@@ -315,9 +315,10 @@ fn bad_nonlinear_inputs_name_the_file_and_the_entity() {
 fn default_model_free_decay_with_static_modes_gives_the_campbell_frequencies() {
     // The flexible machine, its linear connectors evaluated through the nonlinear path (static
     // modes in the basis), at a constant 3000 rpm after an impulse at the tip: the spectral
-    // peaks of the tip orbit against the linear Campbell diagram. The hands' damping is set
-    // light (a quarter of the default's, which gives the first bending pair 3-4 %) so that the
-    // backward and forward members of the pair stay separate peaks in a 4 s record.
+    // peaks of the tip orbit against the linear Campbell diagram. The hands' rocking damping
+    // is set light (1.5 N m s/rad, a quarter of the default's, which gives the first bending
+    // pair ~3 %) so that the backward and forward members of the pair stay separate peaks in
+    // a 4 s record.
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let set = vec!["connector.hand_arm.damping=[180, 140, 90, 1.5, 1.5, 1.0]".to_string()];
     let so = SystemOptions { cache_dir: root.join("reductions/cache"), set, ..Default::default() };

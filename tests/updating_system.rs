@@ -26,7 +26,7 @@ fn tmp(name: &str) -> PathBuf {
 
 const TRUTH: &[(&str, f64, bool)] = &[
     ("connector.hand_arm.stiffness[0]", 2.76e4, false),
-    ("connector.hand_arm.damping[1]", 476.0, false),
+    ("connector.hand_arm.damping[1]", 119.0, false),
     ("connector.rig_bracket.stiffness[0]", 5.5e6, false),
     ("connector.rubber_joint.k_lateral", 2.7e6, false),
     ("connector.shaft_bearing_front.radial_force", 1.1, true),
@@ -52,7 +52,7 @@ fn recovers_connector_parameters_of_the_default_machine() {
     std::fs::write(&meas_path, meas).unwrap();
     let mut params = String::from("units = \"SI\"\n[options]\ndamping_weight = 1.0\n\n");
     params += &param("hand k_x", "connector.hand_arm.stiffness[0]", 1.2e4, 4.8e4, false);
-    params += &param("hand c_y", "connector.hand_arm.damping[1]", 280.0, 1120.0, false);
+    params += &param("hand c_y", "connector.hand_arm.damping[1]", 70.0, 280.0, false);
     params += &param("rig k_x", "connector.rig_bracket.stiffness[0]", 2.5e6, 1e7, false);
     params += &param("rubber k_lateral", "connector.rubber_joint.k_lateral", 1.5e6, 6e6, false);
     params += &param("front shaft bearing", "connector.shaft_bearing_front.radial_force", 0.5, 2.0, true);

@@ -11,7 +11,7 @@ cargo build --release --bin rotorcms --example system_measurement
 ./target/release/examples/system_measurement substructures/coring_tool.toml benches/system_update/measured.toml \
   tip_y,tip_x,tip_y_abs,handle_y 1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,20,21,22 \
   'connector.hand_arm.stiffness[0]=2.76e4' 'connector.hand_arm.stiffness[1]=1.62e4' 'connector.hand_arm.stiffness[2]=1.32e4' \
-  'connector.hand_arm.damping[0]=864' 'connector.hand_arm.damping[1]=476' \
+  'connector.hand_arm.damping[0]=216' 'connector.hand_arm.damping[1]=119' \
   'connector.rig_bracket.stiffness[0]=5.5e6' 'connector.rubber_joint.k_lateral=2.7e6' 'connector.motor_bearings.stiffness[0]=2.24e7' \
   'connector.shaft_bearing_front.radial_force*=1.1' 'connector.belt_2.strand_stiffness=5.52e4'
 /usr/bin/time -v ./target/release/rotorcms update substructures/coring_tool.toml \

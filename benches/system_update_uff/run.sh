@@ -33,7 +33,7 @@ TOML
 cargo build --release --bin rotorcms --example system_measurement
 ROTORCMS_NODE_OFFSET_MM=2 ./target/release/examples/system_measurement $d/coring_tool_accel.toml $d/measured.uff \
   tip_y_abs,handle_y 1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,20,21,22 \
-  'connector.hand_arm.stiffness[0]=2.76e4' 'connector.hand_arm.damping[1]=476' \
+  'connector.hand_arm.stiffness[0]=2.76e4' 'connector.hand_arm.damping[1]=119' \
   'connector.rig_bracket.stiffness[0]=5.5e6' 'connector.rubber_joint.k_lateral=2.7e6' \
   'connector.shaft_bearing_front.radial_force*=1.1'
 /usr/bin/time -v ./target/release/rotorcms update $d/coring_tool_accel.toml \

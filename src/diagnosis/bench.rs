@@ -469,7 +469,7 @@ impl BenchSetup {
         let t0 = std::time::Instant::now();
         let tmesh = self.truth.build(&effs, &vals).with_context(|| format!("case {c}: truth mesh"))?;
         let tev = super::gap::evaluate(&tmesh, 1.3 * 1.1 * self.fmax_meas, bo.setting == Setting::Frf).with_context(|| format!("case {c}: truth modal analysis"))?;
-        let mut opts = DiagnoseOptions { effects: bo.effects.clone(), ..Default::default() };
+        let mut opts = DiagnoseOptions { effects: bo.effects.clone(), surrogate: std::env::var_os("ROTORCMS_DIAG_EXACT").is_none(), verbose: std::env::var_os("ROTORCMS_DIAG_VERBOSE").is_some(), ..Default::default() };
         let mut frf_info = None;
         let meas = match bo.setting {
             Setting::Modes => measure(&tev, rng, opts.noise_pct / 100.0),
@@ -533,7 +533,7 @@ impl BenchSetup {
             frf: frf_info,
         };
         progress(&format!(
-            "case {c:>3}: truth {:<22} diagnosed {:<34} {} gap {:.2} % shrink {:.0} %{} ({:.1} s, {} evaluations)",
+            "case {c:>3}: truth {:<22} diagnosed {:<34} {} gap {:.2} % shrink {:.0} %{} ({:.1} s, {} evaluations, {} on the surrogate)",
             r.truth,
             r.diagnosed,
             if r.right_effect { "RIGHT" } else { "wrong" },
@@ -541,7 +541,8 @@ impl BenchSetup {
             r.shrink_pct,
             r.location_error_m.map(|z| format!(" dz {:.1} mm", 1e3 * z)).unwrap_or_default(),
             r.seconds,
-            d.evaluations
+            d.evaluations,
+            d.surrogate_evaluations
         ));
         Ok(r)
     }

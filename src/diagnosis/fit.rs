@@ -9,6 +9,8 @@ use super::gap::{Evaluation, evaluate_modes, pair_with};
 use crate::updating::lm;
 use crate::updating::pairing::Target;
 use rayon::prelude::*;
+use super::surrogate::Surrogate;
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The fixed data of a diagnosis: targets, corrections and noise.
@@ -28,8 +30,15 @@ pub struct Problem<'a> {
     /// Elastic modes solved per evaluation of a changed model (the nominal's count below
     /// `fmax_hz` plus a margin).
     pub n_modes: usize,
-    /// Model evaluations done.
+    /// Exact (full FE) model evaluations done.
     pub evaluations: AtomicUsize,
+    /// The reduced-basis surrogate the fits run on (None: every evaluation is exact).
+    pub surrogate: Option<&'a Surrogate>,
+    /// Per target: exact / surrogate frequency at the last corrected point (multiplies the
+    /// surrogate's paired frequency; 1 before any correction).
+    pub offset: Mutex<Vec<f64>>,
+    /// Surrogate evaluations done.
+    pub surrogate_evaluations: AtomicUsize,
 }
 
 /// The result of one fit.
@@ -51,15 +60,23 @@ pub struct Fit {
     pub k: usize,
 }
 
-impl Problem<'_> {
+impl<'a> Problem<'a> {
+    /// A problem with the given data, its counters at zero and no surrogate correction yet.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(ctx: &'a PartContext, targets: Vec<Target>, correction: Vec<f64>, sigma: Vec<f64>, mass: Option<(f64, f64, f64)>, fmax_hz: f64, n_modes: usize, surrogate: Option<&'a Surrogate>) -> Self {
+        let nt = targets.len();
+        Problem { ctx, targets, correction, sigma, mass, fmax_hz, n_modes, evaluations: 0.into(), surrogate, offset: Mutex::new(vec![1.0; nt]), surrogate_evaluations: 0.into() }
+    }
+
     /// Normalized residuals of an evaluation over the rows in `active` (None = all), and the
     /// corrected frequency errors (percent) of all targets.
     pub fn residuals(&self, e: &Evaluation, active: Option<&[bool]>) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
         let idx = pair_with(&self.targets, e)?;
+        let off = if e.surrogate { self.offset.lock().map(|o| o.clone()).unwrap_or_else(|_| vec![1.0; self.targets.len()]) } else { vec![1.0; self.targets.len()] };
         let mut r = Vec::new();
         let mut err = Vec::new();
         for (i, (t, &j)) in self.targets.iter().zip(&idx).enumerate() {
-            let rel = (self.correction[i] * e.modes[j].frequency_hz - t.frequency_hz) / t.frequency_hz;
+            let rel = (self.correction[i] * off[i] * e.modes[j].frequency_hz - t.frequency_hz) / t.frequency_hz;
             err.push(100.0 * rel);
             if active.is_none_or(|a| a[i]) {
                 r.push(rel / self.sigma[i]);
@@ -71,8 +88,20 @@ impl Problem<'_> {
         Ok((r, err))
     }
 
-    /// Evaluate the part with effects at values.
+    /// Evaluate the part with effects at values: on the surrogate when there is one that
+    /// supports the effects, else exactly.
     pub fn eval(&self, effects: &[EffectKind], values: &[Vec<f64>]) -> anyhow::Result<Evaluation> {
+        if let Some(s) = self.surrogate
+            && s.supports(effects)
+        {
+            self.surrogate_evaluations.fetch_add(1, Ordering::Relaxed);
+            return s.eval(effects, values);
+        }
+        self.eval_exact(effects, values)
+    }
+
+    /// Evaluate the part with effects at values on the full FE model.
+    pub fn eval_exact(&self, effects: &[EffectKind], values: &[Vec<f64>]) -> anyhow::Result<Evaluation> {
         self.evaluations.fetch_add(1, Ordering::Relaxed);
         let mesh = self.ctx.build(effects, values)?;
         evaluate_modes(&mesh, self.n_modes)
@@ -271,4 +300,76 @@ fn fit_from(p: &Problem, effects: &[EffectKind], layout: &Layout, x0: &[f64], ac
         mass_kg: e.mass_kg,
         k: x.len(),
     })
+}
+
+/// Corrected-surrogate iterations at most (each one exact evaluation).
+pub const MAX_CORRECTIONS: usize = 8;
+
+/// Fit `effects` on the problem's surrogate and polish with exact evaluations: fit on the
+/// surrogate, evaluate the fitted point exactly, offset the surrogate by exact / surrogate per
+/// paired mode at that point, refit from there, until the exact chi-square stops improving
+/// (by less than 1 % or 0.05). The returned chi-square, errors and mass are the exact model's
+/// at the best exactly evaluated point; the uncertainties come from the (corrected)
+/// surrogate's Jacobian. Without a surrogate (or one that does not support an effect of the
+/// set) this is [`fit`] on the exact model.
+pub fn fit_corrected(p: &Problem, effects: &[EffectKind], start: Option<&[Vec<f64>]>, active: Option<&[bool]>, opts: &FitOptions) -> anyhow::Result<Fit> {
+    let Some(s) = p.surrogate.filter(|s| s.supports(effects)) else {
+        return fit(p, effects, start, active, opts);
+    };
+    let set_offset = |o: Vec<f64>| {
+        if let Ok(mut g) = p.offset.lock() {
+            *g = o;
+        }
+    };
+    set_offset(vec![1.0; p.targets.len()]);
+    // Surrogate evaluations are cheap: a finer position scan, both starts, more LM iterations.
+    let sopts = FitOptions { max_iterations: 2 * opts.max_iterations.max(1), scan_points: 3 * opts.scan_points, good_enough_chi2: 0.0 };
+    let mut f = fit(p, effects, start, active, &sopts)?;
+    let mut best: Option<Fit> = None;
+    for _ in 0..MAX_CORRECTIONS {
+        let ex = match p.eval_exact(&f.effects, &f.values) {
+            Ok(e) => e,
+            Err(e) if best.is_some() => {
+                let _ = e;
+                break;
+            }
+            Err(e) => return Err(e),
+        };
+        let (r, err_all) = match (p.residuals(&ex, active), p.residuals(&ex, None)) {
+            (Ok((r, _)), Ok((_, e))) => (r, e),
+            (Err(e), _) | (_, Err(e)) => {
+                if best.is_some() {
+                    break;
+                }
+                return Err(e);
+            }
+        };
+        let c = chi2(&r);
+        let prev = best.as_ref().map(|b| b.chi2);
+        if std::env::var_os("ROTORCMS_DIAG_VERBOSE").is_some() {
+            eprintln!("diagnose:   {:?} at {:?}: surrogate chi2 {:.3}, exact {:.3}", effects, f.values, f.chi2, c);
+        }
+        if prev.is_none_or(|b| c < b) {
+            best = Some(Fit { chi2: c, errors_pct: err_all, mass_kg: ex.mass_kg, ..f.clone() });
+        }
+        if let Some(b) = prev
+            && c > b - (0.01 * b).max(0.05)
+        {
+            break;
+        }
+        // Offset the surrogate to the exact model at this point and refit from it.
+        p.surrogate_evaluations.fetch_add(1, Ordering::Relaxed);
+        let se = s.eval(&f.effects, &f.values)?;
+        let (Ok(ie), Ok(is)) = (pair_with(&p.targets, &ex), pair_with(&p.targets, &se)) else { break };
+        set_offset(ie.iter().zip(&is).map(|(&a, &b)| ex.modes[a].frequency_hz / se.modes[b].frequency_hz).collect());
+        let values = f.values.clone();
+        match fit(p, effects, Some(&values), active, &sopts) {
+            // The corrected surrogate does not move: the exact value there is known already.
+            Ok(g) if g.values == values => break,
+            Ok(g) => f = g,
+            Err(_) => break,
+        }
+    }
+    set_offset(vec![1.0; p.targets.len()]);
+    best.ok_or_else(|| anyhow::anyhow!("no exact evaluation of the fit"))
 }

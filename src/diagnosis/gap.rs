@@ -21,6 +21,9 @@ pub struct Evaluation {
     pub shapes: Vec<Vec<f64>>,
     /// Frequencies of the elastic modes before collapsing (Hz), in the order of `shapes`.
     pub raw_frequencies_hz: Vec<f64>,
+    /// From the reduced-basis surrogate (`surrogate.rs`), not the full FE model: residuals
+    /// then apply the exact-minus-surrogate correction of `fit::Problem::offset`.
+    pub surrogate: bool,
 }
 
 impl Evaluation {
@@ -33,7 +36,7 @@ impl Evaluation {
 /// Free-free modes of a mesh up to `fmax_hz` (the full modal analysis, with its Sturm check).
 pub fn evaluate(mesh: &Mesh, fmax_hz: f64, keep_shapes: bool) -> anyhow::Result<Evaluation> {
     let (rep, sh) = run_modal(mesh, &[], &ModalRequest { modes: None, fmax_hz: Some(fmax_hz) }, &|_| {})?;
-    Ok(Evaluation { modes: collapse(&rep.modes), mass_kg: rep.mass_kg, shapes: if keep_shapes { sh.shapes } else { Vec::new() }, raw_frequencies_hz: rep.modes.iter().map(|m| m.frequency_hz).collect() })
+    Ok(Evaluation { modes: collapse(&rep.modes), mass_kg: rep.mass_kg, shapes: if keep_shapes { sh.shapes } else { Vec::new() }, raw_frequencies_hz: rep.modes.iter().map(|m| m.frequency_hz).collect(), surrogate: false })
 }
 
 /// The lowest `n_elastic` free-free modes of a mesh that differs from a checked nominal one
@@ -72,7 +75,7 @@ pub fn evaluate_modes(mesh: &Mesh, n_elastic: usize) -> anyhow::Result<Evaluatio
             type_share: t.share,
         });
     }
-    Ok(Evaluation { modes: collapse(&reps), mass_kg: asm.total_mass, shapes: Vec::new(), raw_frequencies_hz: reps.iter().map(|m| m.frequency_hz).collect() })
+    Ok(Evaluation { modes: collapse(&reps), mass_kg: asm.total_mass, shapes: Vec::new(), raw_frequencies_hz: reps.iter().map(|m| m.frequency_hz).collect(), surrogate: false })
 }
 
 /// The three numbers of a gap.

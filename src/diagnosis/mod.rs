@@ -14,6 +14,7 @@ pub mod fit;
 pub mod gap;
 pub mod plots;
 pub mod ranking;
+pub mod surrogate;
 pub mod system;
 pub mod system_bench;
 
@@ -54,6 +55,14 @@ pub struct DiagnoseOptions {
     /// nominal MAC chose other partners than the rank, and the fits then shrank the gap by
     /// 42-44 % instead of 96-100 %.
     pub pair_by_mac: bool,
+    /// Fit on a reduced-basis surrogate (`surrogate.rs`) and polish with exact evaluations
+    /// (`fit::fit_corrected`); off: every evaluation is a full FE solve.
+    pub surrogate: bool,
+    /// Elastic modes in the surrogate's basis per elastic mode evaluated.
+    pub surrogate_basis_factor: f64,
+    /// Static enrichment vectors in the surrogate's basis for the local stiffness loss, in
+    /// all (`surrogate::enrich`: at most 12 per axial slice, this many shared by the slices).
+    pub surrogate_enrichment: usize,
     /// Fit options.
     pub fit: FitOptions,
     /// Progress to stderr.
@@ -70,6 +79,9 @@ impl Default for DiagnoseOptions {
             pairs_from_top: 3,
             recorrect_top: 2,
             pair_by_mac: false,
+            surrogate: true,
+            surrogate_basis_factor: 2.0,
+            surrogate_enrichment: 180,
             fit: FitOptions::default(),
             verbose: false,
         }
@@ -174,6 +186,10 @@ pub struct Diagnosis {
     pub notes: Vec<String>,
     /// Model evaluations (regenerate + modal analysis).
     pub evaluations: usize,
+    /// Evaluations of the reduced-basis surrogate (0 without one).
+    pub surrogate_evaluations: usize,
+    /// The surrogate used: basis size, element groups, build time (None: exact only).
+    pub surrogate: Option<Value>,
     /// Wall time (s).
     pub elapsed_s: f64,
 }
@@ -287,13 +303,36 @@ fn effect_params(ctx: &PartContext, e: EffectKind, v: &[f64], s: &[Option<f64>])
 /// to the refined part and to the diagnosed one, c_i = f_refined / f_coarse per paired mode (and
 /// the mass ratio); noise and sigma unchanged. Two model evaluations (one refined).
 fn recorrected<'a>(prob: &Problem<'a>, fine_ctx: &PartContext, f: &Fit) -> anyhow::Result<Problem<'a>> {
-    let coarse = prob.eval(&f.effects, &f.values)?;
+    let coarse = prob.eval_exact(&f.effects, &f.values)?;
     let fine = gap::evaluate_modes(&fine_ctx.build(&f.effects, &f.values)?, prob.n_modes)?;
     let ic = pair_with(&prob.targets, &coarse)?;
     let jf = pair_with(&prob.targets, &fine)?;
     let correction = ic.iter().zip(&jf).map(|(&c, &j)| fine.modes[j].frequency_hz / coarse.modes[c].frequency_hz).collect();
     let mass = prob.mass.map(|(m, s, _)| (m, s, fine.mass_kg / coarse.mass_kg));
-    Ok(Problem { ctx: prob.ctx, targets: prob.targets.clone(), correction, sigma: prob.sigma.clone(), mass, fmax_hz: prob.fmax_hz, n_modes: prob.n_modes, evaluations: 0.into() })
+    Ok(Problem::new(prob.ctx, prob.targets.clone(), correction, prob.sigma.clone(), mass, prob.fmax_hz, prob.n_modes, prob.surrogate))
+}
+
+/// The surrogate of the prepared nominal part, or None (noted) when it cannot be built.
+fn build_surrogate(prep: &Prepared, opts: &DiagnoseOptions, n_modes: usize, notes: &mut Vec<String>) -> Option<surrogate::Surrogate> {
+    let n_basis = ((opts.surrogate_basis_factor * n_modes as f64).ceil() as usize).max(n_modes + 10);
+    match surrogate::Surrogate::build(&prep.ctx, &prep.mesh, n_basis, n_modes, if opts.effects.contains(&EffectKind::LocalStiffnessLoss) { opts.surrogate_enrichment } else { 0 }) {
+        Ok(s) => {
+            notes.push(format!(
+                "fits on a reduced-basis surrogate ({} nominal modes incl. rigid, {} element groups, built in {:.1} s), polished with exact evaluations",
+                s.r,
+                s.group_count(),
+                s.build_s
+            ));
+            if opts.effects.contains(&EffectKind::OuterDiameter) {
+                notes.push("outer_diameter (alone or in a pair) is fitted on the exact model: a moved surface is not in the span of the nominal modes".into());
+            }
+            Some(s)
+        }
+        Err(e) => {
+            notes.push(format!("no surrogate ({e:#}): every evaluation is exact"));
+            None
+        }
+    }
 }
 
 fn label(effects: &[EffectKind]) -> String {
@@ -335,11 +374,14 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     });
     // Modes solved per evaluation: up to the highest nominal mode paired with a measured one,
     // plus a margin of four for modes that change order under an effect.
+    let mut sur_notes = Vec::new();
     let n_modes = idx_c.iter().flat_map(|&j| prep.coarse.modes[j].members.iter().copied()).max().map(|m| m + 1).unwrap_or(0).max(idx_c.len()) + 4;
-    let prob = Problem { ctx, targets: tg.clone(), correction, sigma, mass, fmax_hz: prep.fmax_hz, n_modes, evaluations: 0.into() };
-    let (r0, err0) = prob.residuals(&prep.coarse, None)?;
+    let (r0, err0) = Problem::new(ctx, tg.clone(), correction.clone(), sigma.clone(), mass, prep.fmax_hz, n_modes, None).residuals(&prep.coarse, None)?;
     let n = r0.len();
     let chi0: f64 = r0.iter().map(|x| x * x).sum();
+    // The surrogate is only worth building when there is a gap to explain.
+    let sur = if opts.surrogate && chi0 > ranking::no_effect_threshold(n) { build_surrogate(prep, opts, n_modes, &mut sur_notes) } else { None };
+    let prob = Problem::new(ctx, tg.clone(), correction, sigma, mass, prep.fmax_hz, n_modes, sur.as_ref());
     let (macs0, comac) = gap::shape_correlation(&meas.modes, &tg, &idx_c, &prep.coarse, map.as_ref());
     let mut rows = Vec::new();
     let mut raw = Vec::new();
@@ -384,6 +426,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     let mut extra: Vec<Problem> = Vec::new();
     let mut fit_prob: Vec<Option<usize>> = Vec::new();
     let mut notes = prep.notes.clone();
+    notes.extend(sur_notes);
     if reordered > 0 {
         notes.push(format!("{reordered} measured mode(s) paired by MAC within their type instead of by rank (a mode of that type is missing from the measurement or out of order)"));
     }
@@ -392,7 +435,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     let fit_opts = FitOptions { good_enough_chi2: threshold, ..opts.fit.clone() };
     if chi0 > threshold {
         for &e in &opts.effects {
-            match fit::fit(&prob, &[e], None, None, &fit_opts) {
+            match fit::fit_corrected(&prob, &[e], None, None, &fit_opts) {
                 Ok(f) => {
                     log(format!("{}: chi2 {:.2}", e.name(), f.chi2));
                     fits.push(f);
@@ -411,7 +454,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
                 let f = fits[i].clone();
                 match recorrected(&prob, fctx, &f) {
                     Ok(p2) => {
-                        let g = fit::fit(&p2, &f.effects, Some(&f.values), None, &FitOptions { max_iterations: 4, ..fit_opts.clone() });
+                        let g = fit::fit_corrected(&p2, &f.effects, Some(&f.values), None, &FitOptions { max_iterations: 4, ..fit_opts.clone() });
                         match g {
                             Ok(g) => {
                                 log(format!("{}: chi2 {:.2} -> {:.2} with the discretization correction at the fitted model", label(&f.effects), f.chi2, g.chi2));
@@ -445,7 +488,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         for set in pair_sets {
             let effs: Vec<EffectKind> = set.iter().map(|x| x.0).collect();
             let start: Vec<Vec<f64>> = set.iter().map(|x| x.1.clone()).collect();
-            match fit::fit(&prob, &effs, Some(&start), None, &fit_opts) {
+            match fit::fit_corrected(&prob, &effs, Some(&start), None, &fit_opts) {
                 Ok(f) => {
                     log(format!("{}: chi2 {:.2}", label(&effs), f.chi2));
                     fits.push(f);
@@ -492,7 +535,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
                 return None;
             }
             let active: Vec<bool> = (0..tg.len()).map(|i| !rows_out.contains(&i)).collect();
-            let g = fit::fit(&prob, &f.effects, Some(&f.values), Some(&active), &FitOptions { max_iterations: 4, ..opts.fit.clone() }).ok()?;
+            let g = fit::fit_corrected(&prob, &f.effects, Some(&f.values), Some(&active), &FitOptions { max_iterations: 4, ..opts.fit.clone() }).ok()?;
             let pred: Vec<f64> = rows_out.iter().map(|&i| g.errors_pct[i]).collect();
             let before: Vec<f64> = rows_out.iter().map(|&i| err0[i]).collect();
             let passed = rows_out.iter().zip(&pred).zip(&before).all(|((&i, &p), &b)| p.abs() <= 3.0 * 100.0 * prob.sigma[i] || p.abs() <= 0.5 * b.abs());
@@ -522,7 +565,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         if (zm - z).abs() > ctx.band_width() {
             start[li][1] = zm;
             let wp = fit_prob[w].map(|k| &extra[k]).unwrap_or(&prob);
-            if let Ok(g) = fit::fit(wp, &fits[w].effects, Some(&start), None, &fit_opts)
+            if let Ok(g) = fit::fit_corrected(wp, &fits[w].effects, Some(&start), None, &fit_opts)
                 && (g.values[li][1] - z).abs() > ctx.band_width()
             {
                 if g.chi2 < fits[w].chi2 {
@@ -588,6 +631,8 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
         ranking: ranking_out,
         notes,
         evaluations: prob.evaluations.load(std::sync::atomic::Ordering::Relaxed) + extra.iter().map(|p| p.evaluations.load(std::sync::atomic::Ordering::Relaxed)).sum::<usize>(),
+        surrogate_evaluations: prob.surrogate_evaluations.load(std::sync::atomic::Ordering::Relaxed) + extra.iter().map(|p| p.surrogate_evaluations.load(std::sync::atomic::Ordering::Relaxed)).sum::<usize>(),
+        surrogate: sur.as_ref().map(|s| json!({"basis": s.r, "element_groups": s.group_count(), "build_s": s.build_s})),
         elapsed_s: t0.elapsed().as_secs_f64(),
     })
 }

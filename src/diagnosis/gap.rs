@@ -315,6 +315,62 @@ pub fn orders_by_mac(targets: &mut [Target], meas: &MeasuredModes, e: &Evaluatio
     changed
 }
 
+/// Orders of typed targets repaired where a mode of their type is provably missing from the
+/// measurement (the conservative form of [`orders_by_mac`]): a target keeps its rank order
+/// when its MAC with the model mode of that order is at least `keep_mac` (0.5); only a target
+/// below that whose best MAC with another model mode of its type, not kept by another target,
+/// is at least `move_mac` (0.8) takes that mode's order (greedy, highest MAC first). A missed
+/// mode makes the next measured mode of its type meet a rank partner of another shape (low
+/// MAC) while its own partner is one order up (high MAC); a large stiffness loss changes the
+/// shapes but keeps a measured mode closest to its own rank partner, which the 0.5 keeps.
+/// Returns the number of targets whose order changed.
+pub fn orders_for_missed_modes(targets: &mut [Target], meas: &MeasuredModes, e: &Evaluation, map: &ShapeMap, keep_mac: f64, move_mac: f64) -> usize {
+    if e.shapes.is_empty() {
+        return 0;
+    }
+    let basis_of = |j: usize| -> Vec<Vec<f64>> { e.modes[j].members.iter().filter_map(|&q| e.shapes.get(q)).map(|sh| model_at(map, sh).iter().map(|z| z.re).collect()).collect() };
+    let mut used = vec![false; e.modes.len()];
+    let mut weak: Vec<usize> = Vec::new();
+    for (ti, t) in targets.iter().enumerate() {
+        let Some(k) = &t.kind else { continue };
+        let phi = &meas.modes[t.measured].shape;
+        if phi.len() != map.dofs.len() {
+            continue;
+        }
+        match e.modes.iter().position(|m| m.kind == *k && m.order == t.order) {
+            Some(j) if subspace_mac(phi, &basis_of(j)) >= keep_mac => used[j] = true,
+            _ => weak.push(ti),
+        }
+    }
+    let mut cand: Vec<(f64, usize, usize)> = Vec::new();
+    for &ti in &weak {
+        let t = &targets[ti];
+        let Some(k) = &t.kind else { continue };
+        let phi = &meas.modes[t.measured].shape;
+        for (j, _) in e.modes.iter().enumerate().filter(|(j, m)| m.kind == *k && !used[*j]) {
+            let mac = subspace_mac(phi, &basis_of(j));
+            if mac >= move_mac {
+                cand.push((mac, ti, j));
+            }
+        }
+    }
+    cand.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut done = vec![false; targets.len()];
+    let mut changed = 0;
+    for (_, ti, j) in cand {
+        if done[ti] || used[j] {
+            continue;
+        }
+        done[ti] = true;
+        used[j] = true;
+        if e.modes[j].order != targets[ti].order {
+            targets[ti].order = e.modes[j].order;
+            changed += 1;
+        }
+    }
+    changed
+}
+
 /// Pair the targets with an evaluation (error names the measured mode the model cannot supply).
 pub fn pair_with(targets: &[Target], e: &Evaluation) -> anyhow::Result<Vec<usize>> {
     pair(targets, &e.modes).map_err(|m| anyhow::anyhow!("{m}"))

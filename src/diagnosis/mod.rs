@@ -55,6 +55,10 @@ pub struct DiagnoseOptions {
     /// nominal MAC chose other partners than the rank, and the fits then shrank the gap by
     /// 42-44 % instead of 96-100 %.
     pub pair_by_mac: bool,
+    /// Repair the rank order within a type only where a measured mode's MAC with its rank
+    /// partner is below 0.5 and with another free model mode of its type at least 0.8
+    /// (`gap::orders_for_missed_modes`: a mode missing from the identification).
+    pub pair_missed_by_mac: bool,
     /// Fit on a reduced-basis surrogate (`surrogate.rs`) and polish with exact evaluations
     /// (`fit::fit_corrected`); off: every evaluation is a full FE solve.
     pub surrogate: bool,
@@ -79,6 +83,7 @@ impl Default for DiagnoseOptions {
             pairs_from_top: 3,
             recorrect_top: 2,
             pair_by_mac: false,
+            pair_missed_by_mac: true,
             surrogate: true,
             surrogate_basis_factor: 2.0,
             surrogate_enrichment: 180,
@@ -351,7 +356,11 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     let ctx = &prep.ctx;
     let map = gap::shape_map(&meas.modes, &prep.mesh);
     let mut tg = targets(&meas.modes);
-    let reordered = if opts.pair_by_mac { map.as_ref().map(|m| gap::orders_by_mac(&mut tg, &meas.modes, &prep.coarse, m)).unwrap_or(0) } else { 0 };
+    let reordered = match (&map, opts.pair_by_mac, opts.pair_missed_by_mac) {
+        (Some(m), true, _) => gap::orders_by_mac(&mut tg, &meas.modes, &prep.coarse, m),
+        (Some(m), false, true) => gap::orders_for_missed_modes(&mut tg, &meas.modes, &prep.coarse, m, 0.5, 0.8),
+        _ => 0,
+    };
     let idx_c = pair_with(&tg, &prep.coarse).context("pairing the measured modes with the nominal model")?;
     let idx_f = pair_with(&tg, &prep.fine).context("pairing the measured modes with the refined nominal model")?;
     let sig_n = opts.noise_pct / 100.0;

@@ -21,9 +21,8 @@ fn surrogate_frequencies_match_exact_solves_over_the_priors() {
     let ctx = PartContext::new(&def).unwrap();
     let mesh = ctx.build(&[], &[]).unwrap();
     let n_modes = 24;
-    let per: usize = std::env::var("ROTORCMS_SUR_ENRICH").ok().and_then(|v| v.parse().ok()).unwrap_or(180);
-    let fac: usize = std::env::var("ROTORCMS_SUR_FAC").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
-    let sur = Surrogate::build(&ctx, &mesh, fac * n_modes, n_modes, per).unwrap();
+    // The defaults of `DiagnoseOptions`: 2 basis modes per evaluated mode, 180 enrichment vectors.
+    let sur = Surrogate::build(&ctx, &mesh, 2 * n_modes, n_modes, 180).unwrap();
     eprintln!("basis {} ({} groups), built in {:.2} s", sur.r, sur.group_count(), sur.build_s);
     assert!(!sur.supports(&[EffectKind::OuterDiameter]));
     let nominal = evaluate_modes(&mesh, n_modes).unwrap();
@@ -38,13 +37,16 @@ fn surrogate_frequencies_match_exact_solves_over_the_priors() {
     assert!(targets.len() >= 8, "{} targets", targets.len());
     let (l, z0, mk) = (ctx.length(), ctx.z_min, ctx.mass_kg);
     let cases: Vec<(EffectKind, Vec<f64>, f64)> = vec![
-        (EffectKind::YoungsModulus, vec![0.94], 1e-9),
-        (EffectKind::YoungsModulus, vec![1.3], 1e-9),
-        (EffectKind::Density, vec![1.06], 1e-9),
-        (EffectKind::AddedMass, vec![0.06 * mk, z0 + 0.23 * l], 5e-3),
-        (EffectKind::AddedMass, vec![0.03 * mk, z0 + 0.81 * l], 5e-3),
-        (EffectKind::LocalStiffnessLoss, vec![0.7, z0 + 0.37 * l], 3e-2),
-        (EffectKind::LocalStiffnessLoss, vec![0.4, z0 + 0.66 * l], 3e-2),
+        // Measured (2026-12-22): 6.8e-8, 1.9e-6, 3.5e-7, 7.3e-5, 1.3e-5, 4.5e-4, 8.8e-5, 1.0e-2.
+        // E scales the steel only, so the shapes change (the aluminium end keeps its E).
+        (EffectKind::YoungsModulus, vec![0.94], 1e-5),
+        (EffectKind::YoungsModulus, vec![1.3], 1e-5),
+        (EffectKind::Density, vec![1.06], 1e-5),
+        (EffectKind::AddedMass, vec![0.06 * mk, z0 + 0.23 * l], 5e-4),
+        (EffectKind::AddedMass, vec![0.03 * mk, z0 + 0.81 * l], 5e-4),
+        // The bench draws depths 0.3-0.7; 0.9 is the prior's edge (a 10x softer band).
+        (EffectKind::LocalStiffnessLoss, vec![0.7, z0 + 0.37 * l], 2e-3),
+        (EffectKind::LocalStiffnessLoss, vec![0.4, z0 + 0.66 * l], 2e-3),
         (EffectKind::LocalStiffnessLoss, vec![0.9, z0 + 0.52 * l], 3e-2),
     ];
     for (e, v, tol) in cases {
@@ -64,7 +66,7 @@ fn surrogate_frequencies_match_exact_solves_over_the_priors() {
         }
         let dm = (se.mass_kg - ex.mass_kg).abs() / ex.mass_kg;
         eprintln!("{e:?} {v:?}: worst relative frequency error {worst:.2e}, mass {dm:.1e} ({:.1} ms)", 1e3 * ts);
-        if std::env::var_os("SUR_PRINT").is_none() { assert!(worst < tol, "{e:?} {v:?}: surrogate off by {worst} (tolerance {tol})"); }
+        assert!(worst < tol, "{e:?} {v:?}: surrogate off by {worst} (tolerance {tol})");
         assert!(dm < 1e-9, "{e:?}: mass off by {dm}");
     }
 }

@@ -345,22 +345,58 @@ fn label(effects: &[EffectKind]) -> String {
 }
 
 /// Diagnose a prepared part against a measurement.
+///
+/// With `pair_missed_by_mac`, when the MAC repair (`gap::orders_for_missed_modes`) changes the
+/// pairing, the diagnosis is run with both pairings and the one whose best candidate has the
+/// lower chi-square is reported (the other's is noted): the pairing is part of the model
+/// selection. Seen on the FRF bench: the repair fixed a missed ovalization mode (shrink 50 ->
+/// 92 %) but, alone, re-paired modes of a 70 % soft band whose shapes had changed (shrink
+/// 98 -> 63 %); the rank pairing explains those to the noise, the repaired one does not.
 pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &DiagnoseOptions) -> anyhow::Result<Diagnosis> {
     let t0 = std::time::Instant::now();
     if meas.modes.modes.is_empty() {
         anyhow::bail!("no measured modes to diagnose against");
     }
-    if !(opts.noise_pct > 0.0) {
-        anyhow::bail!("noise {} % must be positive", opts.noise_pct);
-    }
-    let ctx = &prep.ctx;
     let map = gap::shape_map(&meas.modes, &prep.mesh);
-    let mut tg = targets(&meas.modes);
+    let rank = targets(&meas.modes);
+    let mut tg = rank.clone();
     let reordered = match (&map, opts.pair_by_mac, opts.pair_missed_by_mac) {
         (Some(m), true, _) => gap::orders_by_mac(&mut tg, &meas.modes, &prep.coarse, m),
         (Some(m), false, true) => gap::orders_for_missed_modes(&mut tg, &meas.modes, &prep.coarse, m, 0.5, 0.8),
         _ => 0,
     };
+    if reordered == 0 || opts.pair_by_mac {
+        return diagnose_targets(prep, meas, opts, tg, reordered, map.as_ref(), t0);
+    }
+    let by_rank = diagnose_targets(prep, meas, opts, rank, 0, map.as_ref(), t0);
+    let by_mac = diagnose_targets(prep, meas, opts, tg, reordered, map.as_ref(), t0);
+    let best_chi2 = |d: &Diagnosis| d.ranking.first().map(|r| r.chi2).unwrap_or(f64::INFINITY);
+    match (by_rank, by_mac) {
+        (Ok(a), Ok(b)) => {
+            let (mut win, lose, which) = if best_chi2(&b) < best_chi2(&a) { (b, a, "MAC-repaired") } else { (a, b, "rank") };
+            win.notes.push(format!(
+                "pairing: the {which} pairing is reported (best candidate chi2 {:.2}; the other pairing's best: '{}' chi2 {:.2})",
+                best_chi2(&win),
+                lose.ranking.first().map(|r| if r.effects.is_empty() { "none".to_string() } else { r.effects.join(" + ") }).unwrap_or_default(),
+                best_chi2(&lose)
+            ));
+            win.evaluations += lose.evaluations;
+            win.surrogate_evaluations += lose.surrogate_evaluations;
+            win.elapsed_s = t0.elapsed().as_secs_f64();
+            Ok(win)
+        }
+        (Ok(a), Err(_)) => Ok(a),
+        (Err(_), Ok(b)) => Ok(b),
+        (Err(e), Err(_)) => Err(e),
+    }
+}
+
+/// The diagnosis with the given pairing targets (`reordered` of them re-paired by MAC).
+fn diagnose_targets(prep: &Prepared, meas: &UpdateMeasurement, opts: &DiagnoseOptions, tg: Vec<crate::updating::pairing::Target>, reordered: usize, map: Option<&gap::ShapeMap>, t0: std::time::Instant) -> anyhow::Result<Diagnosis> {
+    if !(opts.noise_pct > 0.0) {
+        anyhow::bail!("noise {} % must be positive", opts.noise_pct);
+    }
+    let ctx = &prep.ctx;
     let idx_c = pair_with(&tg, &prep.coarse).context("pairing the measured modes with the nominal model")?;
     let idx_f = pair_with(&tg, &prep.fine).context("pairing the measured modes with the refined nominal model")?;
     let sig_n = opts.noise_pct / 100.0;
@@ -391,7 +427,7 @@ pub fn diagnose_prepared(prep: &Prepared, meas: &UpdateMeasurement, opts: &Diagn
     // The surrogate is only worth building when there is a gap to explain.
     let sur = if opts.surrogate && chi0 > ranking::no_effect_threshold(n) { build_surrogate(prep, opts, n_modes, &mut sur_notes) } else { None };
     let prob = Problem::new(ctx, tg.clone(), correction, sigma, mass, prep.fmax_hz, n_modes, sur.as_ref());
-    let (macs0, comac) = gap::shape_correlation(&meas.modes, &tg, &idx_c, &prep.coarse, map.as_ref());
+    let (macs0, comac) = gap::shape_correlation(&meas.modes, &tg, &idx_c, &prep.coarse, map);
     let mut rows = Vec::new();
     let mut raw = Vec::new();
     for (i, (t, &j)) in tg.iter().zip(&idx_c).enumerate() {

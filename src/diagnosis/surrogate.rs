@@ -28,6 +28,9 @@ use crate::updating::pairing::collapse;
 use faer::Mat;
 use rayon::prelude::*;
 
+/// Most element groups a surrogate is built with (memory: two r x r blocks each).
+pub const MAX_GROUPS: usize = 400;
+
 /// Elements projected alike by every effect.
 #[derive(Debug, Clone)]
 struct Group {
@@ -290,6 +293,12 @@ impl Surrogate {
     /// the local stiffness loss (see [`enrich`]; 0: nominal modes only).
     pub fn build(ctx: &PartContext, mesh: &Mesh, n_basis: usize, n_elastic: usize, n_enrich: usize) -> anyhow::Result<Self> {
         let t0 = std::time::Instant::now();
+        let (groups, of) = group_elements(ctx, mesh);
+        if groups.len() > MAX_GROUPS {
+            // Each group holds two r x r blocks: a mesh whose elements all have their own axial
+            // range (a skewed or free mesh) would need gigabytes.
+            anyhow::bail!("{} distinct element groups (axial ranges x material) exceed the surrogate's limit of {MAX_GROUPS}", groups.len());
+        }
         let asm = crate::fe::assembly::assemble(mesh)?;
         let used = mesh.used_nodes();
         let keep: Vec<bool> = (0..mesh.dof_count()).map(|i| used[i / 3]).collect();
@@ -303,7 +312,6 @@ impl Surrogate {
         let opts = crate::eigen::EigenOptions { n_modes: n_want, fmax_hz: None, sturm_check: false, tol: 1e-8, residuals: false, ..Default::default() };
         let sol = crate::eigen::solve_generalized(&k, &m, &opts)?;
         let n_rigid = sol.rigid_body_modes;
-        let (groups, of) = group_elements(ctx, mesh);
         let mut b = sol.vectors.clone();
         let n_slices = {
             let mut z: Vec<(i64, i64)> = groups.iter().map(|g| ((g.z0 * 1e9).round() as i64, (g.z1 * 1e9).round() as i64)).collect();
@@ -327,7 +335,6 @@ impl Surrogate {
                 basis[i * r + j] = *v;
             }
         }
-        let (groups, of) = group_elements(ctx, mesh);
         let ng = groups.len();
         let nominal = project(mesh, &basis, r, &of, ng)?;
         Ok(Surrogate {

@@ -33,7 +33,7 @@ fn frf_added_mass_is_named_located_and_explained() {
 }
 
 #[test]
-#[ignore = "slow (~2-7 min under load: the outer diameter is fitted on the exact model, not the surrogate); the identification misses the ovalization mode 0.8 % below the longitudinal one, which the MAC-repaired pairing (chosen when it fits better) now handles: the same situation in diagnose-bench seed 8 case 0 shrank 92 % (was 50 %); this test itself was not re-run after the change; run with --ignored"]
+#[ignore = "slow (125 s under load on 2026-12-22, passed: the outer diameter is fitted on the exact model, not the surrogate); the identification misses the ovalization mode 0.8 % below the longitudinal one, which the MAC-repaired pairing (chosen when it fits better) now handles (it shrank 50 % before); run with --ignored"]
 fn frf_thicker_wall_is_explained() {
     // The outer surface 0.34 mm out (OD 40 -> 40.68 mm): with the nominal 4 mm radial element
     // size a regenerated wall gets a second element layer, a jump of the model's own

@@ -154,7 +154,8 @@ pub enum Command {
     Diagnose {
         /// Part definition (.toml) or mesh (.inp with *MATERIAL, *ELASTIC, *DENSITY, *SOLID SECTION).
         model: PathBuf,
-        /// Measured modes (TOML table with types, optional `mass_kg`; or UFF 55/58).
+        /// Measured modes (TOML table with types, optional `mass_kg`; or UFF 55/58); for a system
+        /// file also run-up time data (runup.csv, its directory, or a UFF of time responses).
         #[arg(long)]
         measured: PathBuf,
         /// Candidate effects, comma-separated (default: all part-level effects).
@@ -199,6 +200,11 @@ pub enum Command {
         /// Cache directory of superelements (with --system).
         #[arg(long, default_value = "reductions/cache")]
         cache: PathBuf,
+        /// With --system: benchmark the run-up diagnosis instead (truth: the free-spin
+        /// nonlinear run-up of the 1.5 x cut-off machine with one drawn effect among
+        /// imbalance, misalignment, bearing_damping, drive_compliance, or none).
+        #[arg(long)]
+        runup: bool,
     },
     /// Modes at rest of a system (connectors linearized at their working points), with
     /// types and energy shares.
@@ -881,6 +887,15 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::Diagnose { model, measured, effects, noise_pct, json, cache, .. } if model.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) && model.is_file() && crate::updating::system::is_system_file(&model)? && crate::diagnosis::system::runup::is_runup_data(&measured) => {
+            keep_freed_memory();
+            let d = crate::diagnosis::system::runup::diagnose_runup_command(&model, &measured, effects.as_deref(), noise_pct, json.as_deref(), &cache)?;
+            print!("{}", crate::diagnosis::system::runup::format_runup_diagnosis(&d));
+            if let Some(p) = json {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
         Command::Diagnose { model, measured, effects, noise_pct, json, plots, cache } if model.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) && model.is_file() && crate::updating::system::is_system_file(&model)? => {
             let _ = plots;
             keep_freed_memory();
@@ -897,6 +912,12 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             if let Some(p) = json {
                 println!("wrote {}", p.display());
             }
+            Ok(())
+        }
+        Command::DiagnoseBench { cases, seed, json, system: Some(system), cache, runup: true, .. } => {
+            keep_freed_memory();
+            let b = crate::diagnosis::system::runup_bench::runup_bench_command(&system, &cache, cases, seed, json.as_deref())?;
+            print!("{}", crate::diagnosis::system::runup_bench::format_runup_bench(&b));
             Ok(())
         }
         Command::DiagnoseBench { cases, seed, json, system: Some(system), cache, .. } => {

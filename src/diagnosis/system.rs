@@ -9,6 +9,9 @@
 //! best; the ranking uses the same information criterion as the part-level diagnosis, and the
 //! nominal model wins (no effect) when no candidate beats it.
 
+pub mod runup;
+pub mod runup_bench;
+
 use super::gap::GapSummary;
 use super::ranking::{no_effect_threshold, score};
 use crate::error::InputError;

@@ -73,7 +73,7 @@ fn label_of(c: Option<&SystemCandidate>) -> String {
 }
 
 /// The truth system: every part's recipe copied with 1.5 x its cut-off frequency.
-fn truth_base(base: &toml::Table, system: &Path, dir: &Path) -> anyhow::Result<toml::Table> {
+pub(crate) fn truth_base(base: &toml::Table, system: &Path, dir: &Path) -> anyhow::Result<toml::Table> {
     let sdir = system.parent().map(Path::to_path_buf).unwrap_or_default();
     let mut t = base.clone();
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

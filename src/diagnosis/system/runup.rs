@@ -694,7 +694,7 @@ pub struct RunupDiagnoseOptions {
 
 impl Default for RunupDiagnoseOptions {
     fn default() -> Self {
-        RunupDiagnoseOptions { effects: ALL_RUNUP_EFFECTS.to_vec(), track_noise_pct: 3.0, track_floor_pct: 1.0, speed_noise_pct: 3.0, verbose: false }
+        RunupDiagnoseOptions { effects: ALL_RUNUP_EFFECTS.to_vec(), track_noise_pct: 1.5, track_floor_pct: 0.2, speed_noise_pct: 3.0, verbose: false }
     }
 }
 
@@ -1350,6 +1350,9 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     let wi = if chi_nom <= threshold { ranking.iter().position(|r| r.effects.is_empty()).unwrap_or(0) } else { 0 };
     let winner = &ranking[wi];
     let shrink = if gap_before.normalized_rms > 0.0 { 100.0 * (1.0 - winner.gap_after.normalized_rms / gap_before.normalized_rms) } else { 0.0 };
+    // The gap beyond the noise, sqrt(max(chi2 - n, 0)): what an effect can remove at most.
+    let excess = |c: f64| (c - n_rows as f64).max(0.0).sqrt();
+    let excess_shrink = if excess(chi_nom) > 0.0 { 100.0 * (1.0 - excess(winner.chi2) / excess(chi_nom)) } else { 0.0 };
     // Where: per sensor and order, and the speed deficit.
     let mut where_ = Vec::new();
     let mut where_text = Vec::new();
@@ -1386,7 +1389,7 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
         where_text.push(format!("speed deficit: measured max {:.2} rpm at {:.0} rpm, model {:.2} rpm at {:.0} rpm (RMS difference {:.2} rpm)", sp.meas[im], rpm_at(im), m[ia], rpm_at(ia), gap_before.speed_deficit_rms_rpm.unwrap_or(0.0)));
     }
     let effects: Vec<Value> = if wi < eff_of.len() { eff_of[wi].clone() } else { vec![] };
-    let diagnosis = json!({"effects": effects, "gap_after": winner.gap_after, "shrink_pct": shrink});
+    let diagnosis = json!({"effects": effects, "gap_after": winner.gap_after, "shrink_pct": shrink, "excess_shrink_pct": excess_shrink});
     Ok(RunupDiagnosis {
         system: system.display().to_string(),
         measured: data.source.display().to_string(),
@@ -1423,7 +1426,7 @@ pub fn format_runup_diagnosis(d: &RunupDiagnosis) -> String {
     for e in &eff {
         let _ = writeln!(s, "diagnosis: {} at {}: {}", e["name"].as_str().unwrap_or(""), e["location"], e["parameters"]);
     }
-    let _ = writeln!(s, "  normalized residual {:.2} -> {:.2} (shrink {:.1} %)", g.normalized_rms, d.diagnosis["gap_after"]["normalized_rms"].as_f64().unwrap_or(f64::NAN), d.diagnosis["shrink_pct"].as_f64().unwrap_or(f64::NAN));
+    let _ = writeln!(s, "  normalized residual {:.2} -> {:.2} (shrink {:.1} %; of the gap beyond the noise {:.1} %)", g.normalized_rms, d.diagnosis["gap_after"]["normalized_rms"].as_f64().unwrap_or(f64::NAN), d.diagnosis["shrink_pct"].as_f64().unwrap_or(f64::NAN), d.diagnosis["excess_shrink_pct"].as_f64().unwrap_or(f64::NAN));
     let _ = writeln!(s, "ranking (score, chi-square, track RMS after):");
     for r in d.ranking.iter().take(8) {
         let name = if r.effects.is_empty() { "(nominal)".to_string() } else { r.effects.join(" + ") };

@@ -50,6 +50,8 @@ pub struct RunupCase {
     pub gap_before_track_rms_pct: f64,
     /// Shrink of the normalized residual (%).
     pub shrink_pct: f64,
+    /// Shrink of the gap beyond the noise, sqrt(max(chi2 - n, 0)) (%).
+    pub excess_shrink_pct: f64,
     /// Wall time of the diagnosis (s).
     pub diagnosis_s: f64,
     /// Wall time of the case including the truth run (s).
@@ -73,6 +75,8 @@ pub struct RunupBenchResult {
     pub no_effect_right_pct: f64,
     /// Effect cases whose normalized residual shrank by >= 80 %, percent.
     pub shrink80_pct: f64,
+    /// Effect cases whose gap beyond the noise shrank by >= 80 %, percent.
+    pub excess_shrink80_pct: f64,
     /// Mean wall time per case (s).
     pub mean_case_s: f64,
 }
@@ -223,12 +227,13 @@ pub fn run_runup_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64,
             nominal_chi2_per_row: d.nominal_chi2 / d.residuals.max(1) as f64,
             gap_before_track_rms_pct: d.gap_before.track_rms_pct,
             shrink_pct: d.diagnosis["shrink_pct"].as_f64().unwrap_or(0.0),
+            excess_shrink_pct: d.diagnosis["excess_shrink_pct"].as_f64().unwrap_or(0.0),
             diagnosis_s,
             seconds: tc.elapsed().as_secs_f64(),
         };
         log(format!(
-            "case {case}: truth {} {}, diagnosed {} ({}) {}, chi2/row {:.2}, tracks {:.2} % RMS, shrink {:.1} %, diagnosis {:.0} s, case {:.0} s",
-            c.truth, c.truth_size, c.diagnosed, if c.right { "right" } else { "WRONG" }, c.diagnosed_parameters, c.nominal_chi2_per_row, c.gap_before_track_rms_pct, c.shrink_pct, c.diagnosis_s, c.seconds
+            "case {case}: truth {} {}, diagnosed {} ({}) {}, chi2/row {:.2}, tracks {:.2} % RMS, shrink {:.1} % (beyond noise {:.1} %), diagnosis {:.0} s, case {:.0} s",
+            c.truth, c.truth_size, c.diagnosed, if c.right { "right" } else { "WRONG" }, c.diagnosed_parameters, c.nominal_chi2_per_row, c.gap_before_track_rms_pct, c.shrink_pct, c.excess_shrink_pct, c.diagnosis_s, c.seconds
         ));
         crate::atomic_write::write_atomic(&dir.join("diagnosis.json"), serde_json::to_string_pretty(&d)?.as_bytes())?;
         out.push(c);
@@ -252,6 +257,7 @@ pub fn run_runup_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64,
         effect_right_pct: pct(effect.iter().filter(|c| c.right).count(), effect.len()),
         no_effect_right_pct: pct(none.iter().filter(|c| c.diagnosed == "none").count(), none.len()),
         shrink80_pct: pct(effect.iter().filter(|c| c.shrink_pct >= 80.0).count(), effect.len()),
+        excess_shrink80_pct: pct(effect.iter().filter(|c| c.excess_shrink_pct >= 80.0).count(), effect.len()),
         mean_case_s: out.iter().map(|c| c.seconds).sum::<f64>() / out.len() as f64,
         cases: out,
         labels,
@@ -267,7 +273,7 @@ pub fn format_runup_bench(b: &RunupBenchResult) -> String {
     for (i, row) in b.confusion.iter().enumerate() {
         let _ = writeln!(s, "  {:<24} {}", b.labels[i], row.iter().map(|v| format!("{v:>3}")).collect::<Vec<_>>().join(""));
     }
-    let _ = writeln!(s, "right effect set: {:.1} % of all cases, {:.1} % of effect cases; no effect claimed on no-effect cases: {:.1} %; residual shrunk >= 80 %: {:.1} % of effect cases", b.right_pct, b.effect_right_pct, b.no_effect_right_pct, b.shrink80_pct);
+    let _ = writeln!(s, "right effect set: {:.1} % of all cases, {:.1} % of effect cases; no effect claimed on no-effect cases: {:.1} %; residual shrunk >= 80 %: {:.1} % of effect cases (gap beyond the noise: {:.1} %)", b.right_pct, b.effect_right_pct, b.no_effect_right_pct, b.shrink80_pct, b.excess_shrink80_pct);
     s
 }
 

@@ -33,7 +33,7 @@
 //! over their stated noise, chi-square, information criterion, nominal kept when its
 //! chi-square is within the 99 % band of the noise.
 
-use crate::diagnosis::ranking::{no_effect_threshold, score};
+use crate::diagnosis::ranking::no_effect_threshold;
 use crate::error::InputError;
 use crate::study::ParamValue;
 use crate::study::apply::{apply, parse_path};
@@ -50,6 +50,14 @@ use serde_json::{Value, json};
 use std::f64::consts::TAU;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
+
+/// Information criterion of a fit with stated noise: chi2 + k ln n (BIC). The at-rest
+/// criterion's floor at chi2 = n is not used here: with two channels of very different row
+/// counts (order tracks, speed deficit) an effect that shows in one channel can leave the
+/// total chi-square under n, and the floor would then rank by parameter count alone.
+pub fn score(chi2: f64, n: usize, k: usize) -> f64 {
+    chi2 + k as f64 * (n.max(2) as f64).ln()
+}
 
 /// A run-up candidate effect.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
@@ -962,38 +970,48 @@ pub fn factor_paths(base: &toml::Table, variant: &str) -> (Vec<String>, Vec<Stri
     (paths, names, drive)
 }
 
-/// 1-D scan of a factor in [0.25, 4] (log grid, then two parabolic refinements); returns
+/// 1-D scan of a factor in [0.25, 4] (log grid, three bisections of the bracket, a parabolic
+/// vertex); returns
 /// (factor, chi2, sigma of ln factor, payload of the best, evaluations).
 fn scan<T: Send + Clone>(eval: &(dyn Fn(f64) -> anyhow::Result<(f64, T)> + Sync)) -> anyhow::Result<(f64, f64, f64, T, usize)> {
     let grid = [0.25f64, 0.4, 0.63, 1.0, 1.6, 2.5, 4.0];
     let mut pts: Vec<(f64, f64, T)> = grid[..].par_iter().map(|&f| eval(f).map(|(c, p)| (f.ln(), c, p))).collect::<anyhow::Result<_>>()?;
     let mut evals = pts.len();
-    let mut sigma = f64::NAN;
-    for _ in 0..2 {
+    // Bisection of the bracket around the best point (both halves at once), then a parabola
+    // through the best and its neighbours: robust for a chi-square that is far from
+    // quadratic over the coarse grid (the speed deficit's is nearly V-shaped).
+    for _ in 0..3 {
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
         let i = pts.iter().enumerate().min_by(|a, b| a.1 .1.total_cmp(&b.1 .1)).map(|x| x.0).unwrap_or(0);
-        if i == 0 || i + 1 == pts.len() {
+        if i == 0 || i + 1 == pts.len() || pts[i + 1].0 - pts[i - 1].0 < 0.02 {
             break;
         }
+        let xs = [0.5 * (pts[i - 1].0 + pts[i].0), 0.5 * (pts[i].0 + pts[i + 1].0)];
+        let new: Vec<(f64, f64, T)> = xs[..].par_iter().map(|&x| eval(x.exp()).map(|(c, p)| (x, c, p))).collect::<anyhow::Result<_>>()?;
+        evals += new.len();
+        pts.extend(new);
+    }
+    let mut sigma = f64::NAN;
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let i = pts.iter().enumerate().min_by(|a, b| a.1 .1.total_cmp(&b.1 .1)).map(|x| x.0).unwrap_or(0);
+    if i > 0 && i + 1 < pts.len() {
         let (x0, y0) = (pts[i - 1].0, pts[i - 1].1);
         let (x1, y1) = (pts[i].0, pts[i].1);
         let (x2, y2) = (pts[i + 1].0, pts[i + 1].1);
-        // Parabola through three points: vertex and curvature.
         let d01 = (y1 - y0) / (x1 - x0);
         let d12 = (y2 - y1) / (x2 - x1);
         let a = (d12 - d01) / (x2 - x0);
-        if a <= 0.0 {
-            break;
+        if a > 0.0 {
+            sigma = (1.0 / a).sqrt();
+            // Vertex of the parabola through the three points.
+            let xv = (0.5 * (x0 + x1) - d01 / (2.0 * a) + 0.5 * (x1 + x2) - d12 / (2.0 * a)) * 0.5;
+            let xv = xv.clamp(x0 + 0.1 * (x1 - x0), x2 - 0.1 * (x2 - x1));
+            if pts.iter().all(|p| (p.0 - xv).abs() > 1e-4) {
+                let (c, p) = eval(xv.exp())?;
+                evals += 1;
+                pts.push((xv, c, p));
+            }
         }
-        sigma = (1.0 / a).sqrt();
-        let xv = (0.5 * (x0 + x1) - d01 / (2.0 * a) + 0.5 * (x1 + x2) - d12 / (2.0 * a)) * 0.5;
-        let xv = xv.clamp(x0 + 0.1 * (x1 - x0), x2 - 0.1 * (x2 - x1));
-        if pts.iter().any(|p| (p.0 - xv).abs() < 1e-3) {
-            break;
-        }
-        let (c, p) = eval(xv.exp())?;
-        evals += 1;
-        pts.push((xv, c, p));
     }
     let best = pts.iter().min_by(|a, b| a.1.total_cmp(&b.1)).expect("points").clone();
     Ok((best.0.exp(), best.1, sigma, best.2, evals))
@@ -1183,6 +1201,11 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     let chi_speed_nom = nom_speed.as_ref().map_or(0.0, |m| obs.speed_chi2(m));
     let chi_nom = obs.track_chi2(&nom_tracks) + chi_speed_nom;
     let threshold = no_effect_threshold(n_rows);
+    // The no-effect test per channel (order tracks, speed deficit), each at its own 99 %
+    // band: an effect that shows in one channel only is not diluted by the other's rows.
+    let chi_track_nom = chi_nom - chi_speed_nom;
+    let n_speed = obs.speed.as_ref().map_or(0, |s| s.meas.len());
+    let gap_found = chi_track_nom > no_effect_threshold(obs.track_rows()) || (n_speed > 0 && chi_speed_nom > no_effect_threshold(n_speed));
     let gap_before = obs.gap(&nom_tracks, nom_speed.as_deref(), chi_nom, n_rows);
     log(format!("nominal chi-square {chi_nom:.1} over {n_rows} rows (threshold {threshold:.1})"));
     // Speed deficit of a model with added point masses (fitted imbalances).
@@ -1263,7 +1286,7 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
         let chi2 = chi_t + speed.as_ref().map_or(0.0, |m| obs.speed_chi2(m));
         Ok(Entry { labels: set.iter().map(|c| label_of(c)).collect(), params, effects, tracks, speed, chi2, k })
     };
-    if chi_nom > threshold {
+    if gap_found {
         for c in &cands {
             let label = label_of(c);
             log(format!("fitting {label}"));
@@ -1347,7 +1370,7 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     order.sort_by(|&a, &b| ranking[a].score.total_cmp(&ranking[b].score));
     let ranking: Vec<RunupRankEntry> = order.iter().map(|&i| ranking[i].clone()).collect();
     let eff_of: Vec<Vec<Value>> = order.iter().map(|&i| eff_of[i].clone()).collect();
-    let wi = if chi_nom <= threshold { ranking.iter().position(|r| r.effects.is_empty()).unwrap_or(0) } else { 0 };
+    let wi = if !gap_found { ranking.iter().position(|r| r.effects.is_empty()).unwrap_or(0) } else { 0 };
     let winner = &ranking[wi];
     let shrink = if gap_before.normalized_rms > 0.0 { 100.0 * (1.0 - winner.gap_after.normalized_rms / gap_before.normalized_rms) } else { 0.0 };
     // The gap beyond the noise, sqrt(max(chi2 - n, 0)): what an effect can remove at most.

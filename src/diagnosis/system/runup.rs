@@ -1268,21 +1268,74 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     let fit_linear_set = |set: &[&Cand]| -> anyhow::Result<Entry> {
         let cols: Vec<usize> = set.iter().flat_map(|c| linear_cols(c).expect("linear")).collect();
         let units: Vec<&Tracks> = cols.iter().map(|&i| &unit_tracks[i]).collect();
-        let (p, cov, tracks) = linear_fit(&obs, &nom_tracks, &units);
+        let (mut p, mut cov, mut tracks) = linear_fit(&obs, &nom_tracks, &units);
+        let masses = |p: &[f64]| -> Vec<PointMass> {
+            set.iter().enumerate().filter_map(|(j, c)| match c {
+                Cand::Imbalance(i) => Some(pls[*i].mass(C64::new(p[2 * j], p[2 * j + 1]), "diagnosed imbalance")),
+                _ => None,
+            }).collect()
+        };
+        let pms1 = masses(&p);
+        if !pms1.is_empty() {
+            // A second Gauss-Newton step with the fitted masses in the model: their inertia
+            // detunes the rotor (tens of grams on the sleeve move its resonance), which the
+            // unit loads on the nominal model do not see.
+            let mut s1 = solve_table(&base, system, cache_dir, &variant, Some(&nominal.model))?;
+            s1.model.point_masses.extend(pms1);
+            let (sys, basis, _) = solve_loaded(&s1.model, &so, &|_: &str| {})?;
+            s1.sys = sys;
+            s1.basis = basis;
+            let (loads1, _) = rotating_loads(&s1, true, true)?;
+            let mut ul: Vec<RotatingLoad> = Vec::new();
+            let mut which: Vec<Option<usize>> = Vec::new();
+            for (j, c) in set.iter().enumerate() {
+                if let Cand::Imbalance(i) = c {
+                    let [a, b] = unit_imbalance(&mut s1, &pls[*i])?;
+                    which.push(Some(ul.len()));
+                    which.push(Some(ul.len() + 1));
+                    ul.push(a);
+                    ul.push(b);
+                } else {
+                    which.push(None);
+                    which.push(None);
+                }
+                let _ = j;
+            }
+            let mut cases: Vec<Vec<&RotatingLoad>> = vec![loads1.iter().collect()];
+            cases.extend(ul.iter().map(|l| vec![l]));
+            let r1 = respond(&ModalMats::of(&s1), &hist, &cases, n, f_max);
+            let mut base1 = obs.tracks_of(&r1[0], None);
+            // The tilt part of the first step stays a load on the model (its units barely
+            // change with the masses).
+            for (q, w) in which.iter().enumerate() {
+                if w.is_none() {
+                    add_scaled(&mut base1, units[q], p[q]);
+                }
+            }
+            let units1: Vec<Tracks> = which.iter().enumerate().map(|(q, w)| match w {
+                Some(u) => obs.tracks_of(&r1[u + 1], None),
+                None => units[q].clone(),
+            }).collect();
+            let refs: Vec<&Tracks> = units1.iter().collect();
+            let (dp, cov1, tracks1) = linear_fit(&obs, &base1, &refs);
+            for (a, b) in p.iter_mut().zip(&dp) {
+                *a += b;
+            }
+            cov = cov1;
+            tracks = tracks1;
+        }
         let chi_t = obs.track_chi2(&tracks);
         let k = p.len();
         let scale = (chi_t / (obs.track_rows().saturating_sub(k)).max(1) as f64).max(1.0);
         let mut params = Vec::new();
         let mut effects = Vec::new();
-        let mut pms = Vec::new();
         for (j, c) in set.iter().enumerate() {
             let cv = [[cov[2 * j][2 * j], cov[2 * j][2 * j + 1]], [cov[2 * j + 1][2 * j], cov[2 * j + 1][2 * j + 1]]];
-            let (par, eff, pm) = describe_linear(c, [p[2 * j], p[2 * j + 1]], cv, scale);
+            let (par, eff, _) = describe_linear(c, [p[2 * j], p[2 * j + 1]], cv, scale);
             params.push(par);
             effects.push(eff);
-            pms.extend(pm);
         }
-        let speed = speed_with(pms)?;
+        let speed = speed_with(masses(&p))?;
         let chi2 = chi_t + speed.as_ref().map_or(0.0, |m| obs.speed_chi2(m));
         Ok(Entry { labels: set.iter().map(|c| label_of(c)).collect(), params, effects, tracks, speed, chi2, k })
     };

@@ -161,18 +161,13 @@ pub fn balance(solved: &mut Solved, sys_opts: &SystemOptions, opts: &BalanceOpti
     }
     let base = pms[pi].clone();
     let model = &solved.model;
-    let f = match base.attach.body {
-        super::model::BodyRef::Part(p) => model.parts[p].frame,
-        super::model::BodyRef::Rigid(r) => model.rigid[r].frame,
-        super::model::BodyRef::Ground => None,
-    }
+    let f = runup::body_frame(model, base.attach.body)
     .ok_or_else(|| InputError::in_file(&file, format!("balance: imbalance '{}' is not on a spinning body", base.name)))?;
     let fr = &model.frames[f];
     let e = fr.spin_axis.ok_or_else(|| InputError::in_file(&file, format!("balance: frame '{}' does not spin", fr.name)))?;
     let centre = fr.origin + e * e.dot(&(base.at - fr.origin));
-    let gx = Vector3::x();
-    let ex = (gx - e * e.dot(&gx)).try_normalize(1e-9).unwrap_or_else(|| Vector3::y());
-    let plane = Plane { centre, ex, ey: e.cross(&ex), radius: (base.at - centre).norm() };
+    let (ex, ey) = runup::plane_axes(e);
+    let plane = Plane { centre, ex, ey, radius: (base.at - centre).norm() };
     if plane.radius <= 0.0 {
         return Err(InputError::in_file(&file, format!("balance: imbalance '{}' sits on the spin axis (no rim radius)", base.name)).into());
     }

@@ -237,12 +237,22 @@ fn body_inertia(s: &Solved, rigid: &[Vec<f64>], body: BodyRef) -> Option<(f64, V
     }
 }
 
-fn body_frame(model: &SystemModel, b: BodyRef) -> Option<usize> {
+/// The frame a body moves with (None for ground).
+pub(crate) fn body_frame(model: &SystemModel, b: BodyRef) -> Option<usize> {
     match b {
         BodyRef::Ground => None,
         BodyRef::Part(p) => model.parts[p].frame,
         BodyRef::Rigid(r) => model.rigid[r].frame,
     }
+}
+
+/// In-plane axes of a balancing plane normal to the spin axis `e`: x is the global x
+/// projected on the plane (global y if e is along x), y = e x x. Angles in the plane are
+/// measured from x about e: the absolute angle reference of balancing.
+pub(crate) fn plane_axes(e: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let gx = Vector3::x();
+    let ex = (gx - e * e.dot(&gx)).try_normalize(1e-9).unwrap_or_else(Vector3::y);
+    (ex, e.cross(&ex))
 }
 
 /// The rotating loads of the model: every imbalance about its body's spin axis, and the

@@ -89,20 +89,13 @@ impl RunupEffect {
 
     /// Parse a comma-separated list; the error lists the known names.
     pub fn parse_list(names: &str) -> Result<Vec<Self>, InputError> {
-        let mut out = Vec::new();
-        for n in names.split(',').map(|s| s.trim().to_ascii_lowercase()).filter(|s| !s.is_empty()) {
-            let e = ALL_RUNUP_EFFECTS.iter().copied().find(|e| e.name() == n).ok_or_else(|| {
+        crate::diagnosis::effects::parse_effect_list(names, |n| {
+            let n = n.trim().to_ascii_lowercase();
+            ALL_RUNUP_EFFECTS.iter().copied().find(|e| e.name() == n).ok_or_else(|| {
                 let known: Vec<&str> = ALL_RUNUP_EFFECTS.iter().map(|e| e.name()).collect();
                 InputError::Entity(format!("unknown run-up effect '{n}'; run-up effects are: {}", known.join(", ")))
-            })?;
-            if !out.contains(&e) {
-                out.push(e);
-            }
-        }
-        if out.is_empty() {
-            return Err(InputError::Entity(format!("--effects '{names}': no effect named")));
-        }
-        Ok(out)
+            })
+        })
     }
 }
 
@@ -270,13 +263,7 @@ pub fn write_runup_data(d: &RunupData, reference: &str, dir: &Path) -> anyhow::R
 
 // ------------------------------------------------------------------ model-side geometry
 
-fn body_frame(model: &SystemModel, b: BodyRef) -> Option<usize> {
-    match b {
-        BodyRef::Ground => None,
-        BodyRef::Part(p) => model.parts[p].frame,
-        BodyRef::Rigid(r) => model.rigid[r].frame,
-    }
-}
+use crate::system::runup::{body_frame, plane_axes};
 
 /// A balancing plane of one rotor: where an added imbalance is applied.
 #[derive(Debug, Clone)]
@@ -303,12 +290,6 @@ impl Plane {
         let a = u.arg();
         PointMass { name: name.into(), attach: self.attach, at: self.centre + self.radius * (a.cos() * self.ex + a.sin() * self.ey), mass: u.norm() / self.radius }
     }
-}
-
-fn plane_axes(e: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let gx = Vector3::x();
-    let ex = (gx - e * e.dot(&gx)).try_normalize(1e-9).unwrap_or_else(Vector3::y);
-    (ex, e.cross(&ex))
 }
 
 /// The balancing planes: one per spinning rotor that carries a flexible part, in the plane of

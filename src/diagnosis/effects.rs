@@ -56,23 +56,30 @@ impl EffectKind {
 
     /// Parse a comma-separated list of names (duplicates removed).
     pub fn parse_list(names: &str) -> Result<Vec<Self>, InputError> {
-        let mut out = Vec::new();
-        for n in names.split(',').filter(|s| !s.trim().is_empty()) {
-            let e = Self::parse(n)?;
-            if !out.contains(&e) {
-                out.push(e);
-            }
-        }
-        if out.is_empty() {
-            return Err(InputError::Entity(format!("--effects '{names}': no effect named")));
-        }
-        Ok(out)
+        parse_effect_list(names, Self::parse)
     }
 
     /// Whether the effect has a position along the part axis.
     pub fn is_local(self) -> bool {
         matches!(self, EffectKind::AddedMass | EffectKind::LocalStiffnessLoss)
     }
+}
+
+/// A comma-separated `--effects` list parsed name by name with `parse` (which gets each
+/// non-blank piece as written and names the known effects in its error); duplicates removed,
+/// an empty list refused. Shared by the part, at-rest and run-up effect libraries.
+pub fn parse_effect_list<T: PartialEq>(names: &str, parse: impl Fn(&str) -> Result<T, InputError>) -> Result<Vec<T>, InputError> {
+    let mut out = Vec::new();
+    for n in names.split(',').filter(|s| !s.trim().is_empty()) {
+        let e = parse(n)?;
+        if !out.contains(&e) {
+            out.push(e);
+        }
+    }
+    if out.is_empty() {
+        return Err(InputError::Entity(format!("--effects '{names}': no effect named")));
+    }
+    Ok(out)
 }
 
 /// One fitted parameter of an effect.

@@ -39,14 +39,9 @@ pub fn evaluate(mesh: &Mesh, fmax_hz: f64, keep_shapes: bool) -> anyhow::Result<
     Ok(Evaluation { modes: collapse(&rep.modes), mass_kg: rep.mass_kg, shapes: if keep_shapes { sh.shapes } else { Vec::new() }, raw_frequencies_hz: rep.modes.iter().map(|m| m.frequency_hz).collect(), surrogate: false })
 }
 
-/// The lowest `n_elastic` free-free modes of a mesh that differs from a checked nominal one
-/// only by the size of an effect (the fits' inner loop). The nominal was solved by [`evaluate`]
-/// with the Sturm check; here the count is fixed (the nominal's count below the frequency limit
-/// plus a margin), so neither the Sturm count at the limit nor the final Sturm check is
-/// needed: one factorization instead of three. The Lanczos tolerance 1e-8 (Ritz residual)
-/// puts the frequency error near 1e-16, far below the 1e-3 finite-difference steps.
-pub fn evaluate_modes(mesh: &Mesh, n_elastic: usize) -> anyhow::Result<Evaluation> {
-    use crate::modal::{family_order, mode_type::{AxisFrame, classify}};
+/// Stiffness and mass of a mesh on the DOFs of the nodes its elements use (a deck may carry
+/// nodes no element references), with that DOF subset and the total mass.
+pub(crate) fn assemble_used(mesh: &Mesh) -> anyhow::Result<(crate::dof_partition::DofSubset, faer::sparse::SparseColMat<usize, f64>, faer::sparse::SparseColMat<usize, f64>, f64)> {
     let asm = crate::fe::assembly::assemble(mesh)?;
     let used = mesh.used_nodes();
     let keep: Vec<bool> = (0..mesh.dof_count()).map(|i| used[i / 3]).collect();
@@ -56,6 +51,18 @@ pub fn evaluate_modes(mesh: &Mesh, n_elastic: usize) -> anyhow::Result<Evaluatio
     } else {
         (crate::dof_partition::sub_block(&asm.k, &free, &free), crate::dof_partition::sub_block(&asm.m, &free, &free))
     };
+    Ok((free, k, m, asm.total_mass))
+}
+
+/// The lowest `n_elastic` free-free modes of a mesh that differs from a checked nominal one
+/// only by the size of an effect (the fits' inner loop). The nominal was solved by [`evaluate`]
+/// with the Sturm check; here the count is fixed (the nominal's count below the frequency limit
+/// plus a margin), so neither the Sturm count at the limit nor the final Sturm check is
+/// needed: one factorization instead of three. The Lanczos tolerance 1e-8 (Ritz residual)
+/// puts the frequency error near 1e-16, far below the 1e-3 finite-difference steps.
+pub fn evaluate_modes(mesh: &Mesh, n_elastic: usize) -> anyhow::Result<Evaluation> {
+    use crate::modal::{family_order, mode_type::{AxisFrame, classify}};
+    let (free, k, m, total_mass) = assemble_used(mesh)?;
     let opts = crate::eigen::EigenOptions { n_modes: n_elastic + 6, fmax_hz: None, sturm_check: false, tol: 1e-8, verbose: std::env::var_os("ROTORCMS_EIGEN_VERBOSE").is_some(), ..Default::default() };
     let sol = crate::eigen::solve_generalized(&k, &m, &opts)?;
     let frame = AxisFrame::from_points(&mesh.coords);
@@ -75,7 +82,7 @@ pub fn evaluate_modes(mesh: &Mesh, n_elastic: usize) -> anyhow::Result<Evaluatio
             type_share: t.share,
         });
     }
-    Ok(Evaluation { modes: collapse(&reps), mass_kg: asm.total_mass, shapes: Vec::new(), raw_frequencies_hz: reps.iter().map(|m| m.frequency_hz).collect(), surrogate: false })
+    Ok(Evaluation { modes: collapse(&reps), mass_kg: total_mass, shapes: Vec::new(), raw_frequencies_hz: reps.iter().map(|m| m.frequency_hz).collect(), surrogate: false })
 }
 
 /// The three numbers of a gap.

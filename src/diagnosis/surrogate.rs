@@ -299,15 +299,7 @@ impl Surrogate {
             // range (a skewed or free mesh) would need gigabytes.
             anyhow::bail!("{} distinct element groups (axial ranges x material) exceed the surrogate's limit of {MAX_GROUPS}", groups.len());
         }
-        let asm = crate::fe::assembly::assemble(mesh)?;
-        let used = mesh.used_nodes();
-        let keep: Vec<bool> = (0..mesh.dof_count()).map(|i| used[i / 3]).collect();
-        let free = crate::dof_partition::DofSubset::from_mask(&keep);
-        let (k, m) = if free.len() == mesh.dof_count() {
-            (asm.k, asm.m)
-        } else {
-            (crate::dof_partition::sub_block(&asm.k, &free, &free), crate::dof_partition::sub_block(&asm.m, &free, &free))
-        };
+        let (free, k, m, _) = super::gap::assemble_used(mesh)?;
         let n_want = (n_basis + 6).min(free.len().saturating_sub(1));
         let opts = crate::eigen::EigenOptions { n_modes: n_want, fmax_hz: None, sturm_check: false, tol: 1e-8, residuals: false, ..Default::default() };
         let sol = crate::eigen::solve_generalized(&k, &m, &opts)?;

@@ -56,20 +56,13 @@ impl SystemEffect {
 
     /// Parse a comma-separated list; the error lists the known names.
     pub fn parse_list(names: &str) -> Result<Vec<Self>, InputError> {
-        let mut out = Vec::new();
-        for n in names.split(',').map(|s| s.trim().to_ascii_lowercase()).filter(|s| !s.is_empty()) {
-            let e = ALL_SYSTEM_EFFECTS.iter().copied().find(|e| e.name() == n).ok_or_else(|| {
+        crate::diagnosis::effects::parse_effect_list(names, |n| {
+            let n = n.trim().to_ascii_lowercase();
+            ALL_SYSTEM_EFFECTS.iter().copied().find(|e| e.name() == n).ok_or_else(|| {
                 let known: Vec<&str> = ALL_SYSTEM_EFFECTS.iter().map(|e| e.name()).collect();
                 InputError::Entity(format!("unknown system effect '{n}'; system effects at rest are: {}", known.join(", ")))
-            })?;
-            if !out.contains(&e) {
-                out.push(e);
-            }
-        }
-        if out.is_empty() {
-            return Err(InputError::Entity(format!("--effects '{names}': no effect named")));
-        }
-        Ok(out)
+            })
+        })
     }
 }
 

@@ -164,6 +164,10 @@ pub enum Command {
         /// Stated measurement noise of the frequencies, percent (1 sigma; default 0.5).
         #[arg(long)]
         noise_pct: Option<f64>,
+        /// Run-up data: stated calibration uncertainty of each sensor, percent (1 sigma gain
+        /// error; one gain per sensor is fitted with this prior; 0: none fitted; default 1).
+        #[arg(long)]
+        calibration_pct: Option<f64>,
         /// Write the diagnosis as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -901,16 +905,16 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Diagnose { model, measured, effects, noise_pct, json, cache, .. } if model.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) && model.is_file() && crate::updating::system::is_system_file(&model)? && crate::diagnosis::system::runup::is_runup_data(&measured) => {
+        Command::Diagnose { model, measured, effects, noise_pct, calibration_pct, json, cache, .. } if model.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) && model.is_file() && crate::updating::system::is_system_file(&model)? && crate::diagnosis::system::runup::is_runup_data(&measured) => {
             keep_freed_memory();
-            let d = crate::diagnosis::system::runup::diagnose_runup_command(&model, &measured, effects.as_deref(), noise_pct, json.as_deref(), &cache)?;
+            let d = crate::diagnosis::system::runup::diagnose_runup_command(&model, &measured, effects.as_deref(), noise_pct, calibration_pct, json.as_deref(), &cache)?;
             print!("{}", crate::diagnosis::system::runup::format_runup_diagnosis(&d));
             if let Some(p) = json {
                 println!("wrote {}", p.display());
             }
             Ok(())
         }
-        Command::Diagnose { model, measured, effects, noise_pct, json, plots, cache } if model.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) && model.is_file() && crate::updating::system::is_system_file(&model)? => {
+        Command::Diagnose { model, measured, effects, noise_pct, json, plots, cache, .. } if model.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) && model.is_file() && crate::updating::system::is_system_file(&model)? => {
             let _ = plots;
             keep_freed_memory();
             let d = crate::diagnosis::system::diagnose_system_command(&model, &measured, effects.as_deref(), noise_pct, json.as_deref(), &cache)?;

@@ -102,3 +102,51 @@ fn run_up_data_without_the_angle_is_a_clear_error() {
     let e = read_runup_data(&p, "shaft", &["tip_y".to_string()]).unwrap_err().to_string();
     assert!(e.contains("angle_shaft") && e.contains("runup.csv"), "{e}");
 }
+
+/// Bearing damping: the bearings carry a few percent of the crossed modes' damping, so
+/// halving it moves the order tracks by about 1 %, the size of a sensor's calibration
+/// error. The diagnosis fits one gain per sensor (1 % prior) and measures the tracks' noise
+/// floor on orders no rotor excites; then a halved damping must be named with its factor.
+#[test]
+fn names_a_withheld_bearing_damping_change_beside_gain_errors() {
+    let system = root().join("substructures/coring_tool.toml");
+    let cache = root().join("reductions/cache");
+    let text = std::fs::read_to_string(&system).unwrap();
+    let base: toml::Table = toml::from_str(&text).unwrap();
+    let (paths, _, _) = rotorcms::diagnosis::system::runup::factor_paths(&base, "hand");
+    assert!(!paths.is_empty(), "the default machine has bearing damping fields");
+    // Halve every bearing damping value through the file's own paths.
+    let set: Vec<String> = paths
+        .iter()
+        .map(|p| {
+            let mut it = p.split('.');
+            let (_, name, field) = (it.next().unwrap(), it.next().unwrap(), it.next().unwrap());
+            let c = base["connector"].as_array().unwrap().iter().find(|c| c["name"].as_str() == Some(name)).unwrap();
+            let v = c[field].as_float().or_else(|| c[field].as_integer().map(|i| i as f64));
+            match v {
+                Some(v) => format!("{p}={}", 0.5 * v),
+                None => {
+                    let a: Vec<String> = c[field].as_array().unwrap().iter().map(|x| format!("{}", 0.5 * x.as_float().or(x.as_integer().map(|i| i as f64)).unwrap())).collect();
+                    format!("{p}=[{}]", a.join(","))
+                }
+            }
+        })
+        .collect();
+    let so = SystemOptions { cache_dir: cache.clone(), set, ..Default::default() };
+    let s = solve(&system, &so, &|_: &str| {}).unwrap();
+    let reference = s.model.frames[s.model.reference].name.clone();
+    let names: Vec<String> = s.model.sensors.iter().map(|x| x.name.clone()).collect();
+    let ro = RunupOptions { duration_s: 6.0, plots: false, ..Default::default() };
+    let r = simulate(&s, &ro).unwrap();
+    let m = measure(&r, &names, &reference, 3, &tmp("bearing_damping"));
+    let opts = RunupDiagnoseOptions { effects: vec![RunupEffect::Imbalance, RunupEffect::BearingDamping], ..Default::default() };
+    let d = diagnose_runup(&system, &m, &cache, &opts).unwrap();
+    println!("{}", rotorcms::diagnosis::system::runup::format_runup_diagnosis(&d));
+    let eff = d.diagnosis["effects"].as_array().unwrap();
+    assert_eq!(eff.len(), 1, "one effect: {eff:?}");
+    assert_eq!(eff[0]["name"], "bearing_damping");
+    let f = eff[0]["parameters"]["factor"].as_f64().unwrap();
+    // The bench's fits on this effect land within 1 % of the withheld factor; 5 % allows
+    // for the 6 s ramp (fewer rows than the bench's 10 s).
+    assert!((f / 0.5 - 1.0).abs() < 0.05, "factor {f:.4} vs withheld 0.5");
+}

@@ -272,8 +272,13 @@ fn chi2(errors: &[f64], macs: &[Option<f64>], sigma: &[f64], o: &SystemDiagnoseO
     f + m
 }
 
-fn fit(system: &Path, measured: &MeasuredModes, source: &ShapeSource, cache_dir: &Path, cands: &[&SystemCandidate], variant: &str, iterations: usize) -> anyhow::Result<FitOut> {
-    let params: Vec<Parameter> = cands.iter().map(|c| c.parameter()).collect();
+fn fit(system: &Path, measured: &MeasuredModes, source: &ShapeSource, cache_dir: &Path, cands: &[&SystemCandidate], variant: &str, iterations: usize, start: Option<&[f64]>) -> anyhow::Result<FitOut> {
+    let mut params: Vec<Parameter> = cands.iter().map(|c| c.parameter()).collect();
+    if let Some(x0) = start {
+        for (p, &x) in params.iter_mut().zip(x0) {
+            p.initial = Some(x);
+        }
+    }
     // A loose residual tolerance: the fit is ranked against the measurement noise, so
     // iterating below a hundredth of it buys nothing.
     // A wide frequency window: a support mode of the hand moves by the square root of a
@@ -290,6 +295,9 @@ fn fit(system: &Path, measured: &MeasuredModes, source: &ShapeSource, cache_dir:
         evaluations: r.base.evaluations,
     })
 }
+
+/// Start factors scanned before a single candidate's fit.
+const START_SCAN: [f64; 4] = [0.4, 0.63, 1.6, 2.5];
 
 /// Diagnose a system at rest against measured modes (with shapes at its sensors).
 pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSource, cache_dir: &Path, opts: &SystemDiagnoseOptions) -> anyhow::Result<SystemDiagnosis> {
@@ -327,7 +335,7 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
     };
     // The nominal gap first (no iteration): a gap within the noise needs no candidate fits.
     let sigma = frequency_sigma_pct(measured, opts);
-    let nominal = fit(system, measured, source, cache_dir, &[&cands[0]], &variant, 0)?;
+    let nominal = fit(system, measured, source, cache_dir, &[&cands[0]], &variant, 0, None)?;
     let mut evaluations = nominal.evaluations;
     let n = measured.modes.len() + nominal.macs_before.iter().flatten().count();
     let chi_nom = chi2(&nominal.errors_before, &nominal.macs_before, &sigma, opts);
@@ -339,7 +347,28 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
             .par_iter()
             .map(|c| {
                 log(format!("fitting {}", c.label()));
-                fit(system, measured, source, cache_dir, &[c], &variant, 8)
+                // A coarse log scan of the factor first, the Levenberg-Marquardt fit from its
+                // best point: from 1 the fit can stall on the way to a factor of 2 or more
+                // (a stiffer housing swaps which mode pairs with which, and the first steps
+                // go the wrong way).
+                let mut best = (1.0, chi_nom);
+                for f in START_SCAN {
+                    if f < c.range[0] || f > c.range[1] {
+                        continue;
+                    }
+                    let e = fit(system, measured, source, cache_dir, &[c], &variant, 0, Some(&[f]))?;
+                    let x = chi2(&e.errors, &e.macs, &sigma, opts);
+                    if x < best.1 {
+                        best = (f, x);
+                    }
+                }
+                let mut out = fit(system, measured, source, cache_dir, &[c], &variant, 8, Some(&[best.0]))?;
+                out.evaluations += START_SCAN.len();
+                // The gap before is the nominal one whatever the start.
+                out.errors_before = nominal.errors_before.clone();
+                out.macs_before = nominal.macs_before.clone();
+                out.model_before = nominal.model_before.clone();
+                Ok(out)
             })
             .collect::<anyhow::Result<_>>()?;
         evaluations += singles.iter().map(|f| f.evaluations).sum::<usize>();
@@ -352,7 +381,8 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
             for (a, &i) in top.iter().enumerate() {
                 for &j in &top[a + 1..] {
                     log(format!("fitting {} + {}", cands[i].label(), cands[j].label()));
-                    let f = fit(system, measured, source, cache_dir, &[&cands[i], &cands[j]], &variant, 10)?;
+                    let start = [singles[i].factors[0], 1.0];
+                    let f = fit(system, measured, source, cache_dir, &[&cands[i], &cands[j]], &variant, 10, Some(&start))?;
                     evaluations += f.evaluations;
                     entries.push((vec![i, j], f));
                 }

@@ -164,6 +164,10 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
                 apply(&mut t, &parse_path(p).map_err(|m| anyhow::anyhow!("{p}: {m}"))?, &ParamValue::Num(factor), true).map_err(|m| anyhow::anyhow!("{p}: {m}"))?;
             }
         }
+        // Noise and gains from a generator of the case's own: drawn from the class generator
+        // they would shift its next draws by the number of modes measured, which correlates
+        // the class sequence with the noise (as found in the run-up bench).
+        let mut noise = Rng::new(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ (case as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let all: Vec<usize> = (0..n_modes).collect();
         let raw = synthetic_measurement(&toml::to_string(&t)?, system, cache_dir, &sensors, &all, None)?;
         let raw_path = work.join(format!("case_{case}_all.toml"));
@@ -174,7 +178,7 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
         // more for a heavily damped mode (0.05 % plus 5 zeta, in percent).
         let norm = |s: &[num_complex::Complex64]| s.iter().map(|v| v.norm_sqr()).sum::<f64>().sqrt();
         let best = m.modes.modes.iter().map(|md| norm(&md.shape)).fold(0.0, f64::max);
-        let gains: Vec<f64> = sensors.iter().map(|_| 1.0 + CALIBRATION * rng.normal()).collect();
+        let gains: Vec<f64> = sensors.iter().map(|_| 1.0 + CALIBRATION * noise.normal()).collect();
         let mut toml_out = format!("units = \"SI\"\nsensors = [{}]\n", sensors.iter().map(|s| format!("\"{s}\"")).collect::<Vec<_>>().join(", "));
         let mut used = 0;
         for md in &m.modes.modes {
@@ -184,8 +188,8 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
             }
             used += 1;
             let amax = md.shape.iter().map(|v| v.norm()).fold(0.0, f64::max);
-            let f = md.frequency_hz * (1.0 + (FREQUENCY_NOISE + 0.05 * z) * rng.normal());
-            let shape: Vec<String> = md.shape.iter().zip(&gains).map(|(v, g)| format!("{:e}", v.re * g + SHAPE_NOISE * amax * rng.normal())).collect();
+            let f = md.frequency_hz * (1.0 + (FREQUENCY_NOISE + 0.05 * z) * noise.normal());
+            let shape: Vec<String> = md.shape.iter().zip(&gains).map(|(v, g)| format!("{:e}", v.re * g + SHAPE_NOISE * amax * noise.normal())).collect();
             let _ = write!(toml_out, "\n[[mode]]\nfrequency_hz = {f:e}\ndamping_ratio = {z:e}\nshape = [{}]\n", shape.join(", "));
         }
         let meas_path = work.join(format!("case_{case}.toml"));

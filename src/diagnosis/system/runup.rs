@@ -670,11 +670,21 @@ fn add_scaled(a: &mut Tracks, b: &Tracks, s: f64) {
 pub struct RunupDiagnoseOptions {
     /// Candidate effects.
     pub effects: Vec<RunupEffect>,
-    /// Stated relative uncertainty of an order phasor (1 sigma, percent): calibration and
-    /// model-form error.
+    /// Stated relative uncertainty of an order phasor (1 sigma, percent): noise and
+    /// model-form error, after the calibration gains are fitted.
     pub track_noise_pct: f64,
-    /// Stated noise floor of a track (percent of its largest measured amplitude).
-    pub track_floor_pct: f64,
+    /// Stated calibration uncertainty of each sensor (1 sigma gain error, percent): one real
+    /// gain per sensor is fitted along with every candidate, with this Gaussian prior. A gain
+    /// error scales a whole track; a physical effect changes its shape (an added imbalance
+    /// its phase, a damping change the peak against the flanks), so the two separate. 0: no
+    /// gain fitted (the gain error must then be inside `track_noise_pct`).
+    pub calibration_pct: f64,
+    /// Correct the linear model tracks by the nominal model's nonlinear free-spin run
+    /// (free-spin data with a drive only, where that run is made anyway).
+    pub nonlinearity_correction: bool,
+    /// Stated noise floor of a track (percent of its largest measured amplitude); `None`:
+    /// measured on orders no rotor excites.
+    pub track_floor_pct: Option<f64>,
     /// Stated relative uncertainty of the speed deficit (percent of its largest measured value).
     pub speed_noise_pct: f64,
     /// Progress to stderr.
@@ -683,7 +693,7 @@ pub struct RunupDiagnoseOptions {
 
 impl Default for RunupDiagnoseOptions {
     fn default() -> Self {
-        RunupDiagnoseOptions { effects: ALL_RUNUP_EFFECTS.to_vec(), track_noise_pct: 1.5, track_floor_pct: 0.2, speed_noise_pct: 3.0, verbose: false }
+        RunupDiagnoseOptions { effects: ALL_RUNUP_EFFECTS.to_vec(), track_noise_pct: 0.2, calibration_pct: 1.0, nonlinearity_correction: true, track_floor_pct: None, speed_noise_pct: 3.0, verbose: false }
     }
 }
 
@@ -776,6 +786,12 @@ struct Obs<'a> {
     tracker: Tracker,
     meas: Tracks,
     sigma: Vec<Vec<Vec<f64>>>,
+    /// Nonlinearity correction of the model tracks: the nominal model's nonlinear free-spin
+    /// run minus its linear modal run along the same speed, on the data's grid (added to
+    /// every model prediction, not to unit responses).
+    correction: Option<Tracks>,
+    /// Calibration prior of the sensor gains (fraction, 0: gains not fitted).
+    calibration: f64,
     speed: Option<SpeedObs>,
 }
 
@@ -797,16 +813,48 @@ impl Obs<'_> {
             })
             .collect()
     }
-    fn track_chi2(&self, t: &Tracks) -> f64 {
+    /// Chi-square of model tracks with the sensor gains profiled out (each sensor's reading
+    /// is g times the model, g with its calibration prior), and the gains.
+    fn track_fit(&self, t: &Tracks) -> (f64, Vec<f64>) {
         let mut s = 0.0;
+        let mut gains = Vec::with_capacity(t.len());
         for (a, (b, c)) in t.iter().zip(self.meas.iter().zip(&self.sigma)) {
+            // Weighted least squares of g a = b with the prior (g - 1)^2 / cal^2.
+            let prior = if self.calibration > 0.0 { 1.0 / (self.calibration * self.calibration) } else { f64::INFINITY };
+            let g = if prior.is_finite() {
+                let (mut num, mut den) = (prior, prior);
+                for (a, (b, c)) in a.iter().zip(b.iter().zip(c)) {
+                    for (a, (b, c)) in a.iter().zip(b.iter().zip(c)) {
+                        let w = 1.0 / (c * c);
+                        num += w * (a.conj() * b).re;
+                        den += w * a.norm_sqr();
+                    }
+                }
+                num / den
+            } else {
+                1.0
+            };
             for (a, (b, c)) in a.iter().zip(b.iter().zip(c)) {
                 for (a, (b, c)) in a.iter().zip(b.iter().zip(c)) {
-                    s += (a - b).norm_sqr() / (c * c);
+                    s += (a * g - b).norm_sqr() / (c * c);
                 }
             }
+            if prior.is_finite() {
+                s += (g - 1.0).powi(2) * prior;
+            }
+            gains.push(g);
         }
-        s
+        (s, gains)
+    }
+    fn track_chi2(&self, t: &Tracks) -> f64 {
+        self.track_fit(t).0
+    }
+    /// Model tracks with the nonlinearity correction.
+    fn corrected(&self, mut t: Tracks) -> Tracks {
+        if let Some(c) = &self.correction {
+            add_scaled(&mut t, c, 1.0);
+        }
+        t
     }
     fn track_rows(&self) -> usize {
         2 * self.meas.iter().flatten().map(Vec::len).sum::<usize>()
@@ -886,12 +934,83 @@ enum Cand {
 /// Free-spin (or prescribed-speed) nonlinear run of a solved model; command minus actual
 /// reference rpm at its output samples.
 fn speed_run(s: &mut Solved, c: &Command) -> anyhow::Result<(f64, Vec<f64>)> {
+    let r = free_spin_run(s, c)?;
+    Ok((r.dt, r.deficit))
+}
+
+/// A nonlinear free-spin run of a model: its speed deficit, reference angle and readings.
+struct FreeSpinRun {
+    dt: f64,
+    /// Command minus reference rpm per sample.
+    deficit: Vec<f64>,
+    rpm: Vec<f64>,
+    angle: Vec<f64>,
+    /// [model sensor][sample].
+    sensors: Vec<Vec<f64>>,
+}
+
+fn free_spin_run(s: &mut Solved, c: &Command) -> anyhow::Result<FreeSpinRun> {
     let o = NonlinearOptions { runup: RunupOptions { from_rpm: Some(c.from_rpm), to_rpm: Some(c.to_rpm), duration_s: c.duration_s, hold_s: c.hold_s, plots: false, ..Default::default() }, ..Default::default() };
     let r = crate::system::nonlinear::simulate(s, &o)?;
     if let Some(f) = r.failure {
         anyhow::bail!("{f}");
     }
-    Ok((r.run.dt_out, r.rpm_command.iter().zip(&r.run.rpm_ref).map(|(a, b)| a - b).collect()))
+    let deficit = r.rpm_command.iter().zip(&r.run.rpm_ref).map(|(a, b)| a - b).collect();
+    Ok(FreeSpinRun { dt: r.run.dt_out, deficit, rpm: r.run.rpm_ref, angle: r.run.theta_ref, sensors: r.run.sensors })
+}
+
+/// Orders (per reference revolution) that no rotor excites: up to 8 of a 0.05 grid in
+/// 0.2-2.9 at least 0.15 orders from every line a rotating load or its first harmonic puts
+/// there (n1 q1 + n2 q2 with |n1| + |n2| <= 2 over the rotors' speed ratios q), where only
+/// noise and leakage land.
+fn off_orders(ratios: &[f64]) -> Vec<f64> {
+    let mut lines = vec![0.0];
+    for (i, a) in ratios.iter().enumerate() {
+        for b in &ratios[i..] {
+            for (n1, n2) in [(1.0, 0.0), (0.0, 1.0), (1.0, 1.0), (1.0, -1.0), (2.0, 0.0), (0.0, 2.0)] {
+                lines.push(n1 * a + n2 * b);
+            }
+        }
+    }
+    let free: Vec<f64> = (4..=58).map(|k| k as f64 * 0.05).filter(|c| lines.iter().all(|l| (c - l.abs()).abs() >= 0.15 - 1e-9)).collect();
+    let step = free.len().div_ceil(8).max(1);
+    free.into_iter().step_by(step).collect()
+}
+
+/// Noise of one component of a tracked phasor (1 sigma) from off-order phasors: their
+/// median modulus over the Rayleigh median sqrt(2 ln 2) (the median ignores the few blocks
+/// where leakage of a crossed resonance or a start transient lands).
+fn noise_floor(t: &[Vec<C64>]) -> f64 {
+    let mut m: Vec<f64> = t.iter().flatten().map(|z| z.norm()).collect();
+    if m.is_empty() {
+        return 0.0;
+    }
+    m.sort_by(f64::total_cmp);
+    m[m.len() / 2] / (2.0 * std::f64::consts::LN_2).sqrt()
+}
+
+/// Complex tracks on one rpm grid interpolated onto another (linear in rpm; nearest value
+/// outside).
+fn regrid(from: &[f64], t: &Tracks, to: &[f64]) -> Tracks {
+    let mut idx: Vec<usize> = (0..from.len()).collect();
+    idx.sort_by(|&a, &b| from[a].total_cmp(&from[b]));
+    let xs: Vec<f64> = idx.iter().map(|&i| from[i]).collect();
+    let at = |y: &[C64], r: f64| -> C64 {
+        if xs.is_empty() {
+            return C64::new(0.0, 0.0);
+        }
+        let j = xs.partition_point(|&x| x < r);
+        if j == 0 {
+            return y[idx[0]];
+        }
+        if j >= xs.len() {
+            return y[idx[xs.len() - 1]];
+        }
+        let (x0, x1) = (xs[j - 1], xs[j]);
+        let a = if x1 > x0 { (r - x0) / (x1 - x0) } else { 0.0 };
+        y[idx[j - 1]] * (1.0 - a) + y[idx[j]] * a
+    };
+    t.iter().map(|so| so.iter().map(|tr| to.iter().map(|&r| at(tr, r)).collect()).collect()).collect()
 }
 
 /// Load and solve a variant of the system from its (edited) table, reusing the nominal
@@ -1001,14 +1120,35 @@ fn scan<T: Send + Clone>(eval: &(dyn Fn(f64) -> anyhow::Result<(f64, T)> + Sync)
 /// Weighted linear least squares of the track residual on unit responses: returns the
 /// parameters, their covariance (unscaled) and the tracks after.
 fn linear_fit(obs: &Obs, nominal: &Tracks, units: &[&Tracks]) -> (Vec<f64>, Vec<Vec<f64>>, Tracks) {
+    // Alternating: the loads for fixed sensor gains (the readings divided by them), then the
+    // gains for the loads; a few rounds converge as the gains stay near 1.
+    let mut gains = vec![1.0; obs.meas.len()];
+    let mut out = linear_fit_gains(obs, nominal, units, &gains);
+    if obs.calibration > 0.0 {
+        for _ in 0..4 {
+            let g = obs.track_fit(&out.2).1;
+            let change = g.iter().zip(&gains).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            gains = g;
+            out = linear_fit_gains(obs, nominal, units, &gains);
+            if change < 1e-6 {
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// [`linear_fit`] for fixed sensor gains (model times gain against the readings).
+fn linear_fit_gains(obs: &Obs, nominal: &Tracks, units: &[&Tracks], gains: &[f64]) -> (Vec<f64>, Vec<Vec<f64>>, Tracks) {
     let k = units.len();
     let mut a = vec![vec![0.0; k]; k];
     let mut b = vec![0.0; k];
     for si in 0..obs.meas.len() {
         for o in 0..obs.meas[si].len() {
             for g in 0..obs.meas[si][o].len() {
-                let w = 1.0 / obs.sigma[si][o][g].powi(2);
-                let r = obs.meas[si][o][g] - nominal[si][o][g];
+                let gs = gains[si];
+                let w = gs * gs / obs.sigma[si][o][g].powi(2);
+                let r = obs.meas[si][o][g] / gs - nominal[si][o][g];
                 for i in 0..k {
                     let ui = units[i][si][o][g];
                     b[i] += w * (ui.conj() * r).re;
@@ -1105,18 +1245,32 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     if orders.is_empty() {
         return Err(InputError::in_file(system, "no spinning rotor with a flexible part: no order to track").into());
     }
+    let spin_ratios: Vec<f64> = (0..nominal.model.frames.len()).filter(|&f| nominal.model.frames[f].spin_axis.is_some()).map(|f| nominal.model.rotor_speed(f, 1.0)).collect();
     let tracker = Tracker::new(data, &hist, orders)?;
     let meas: Tracks = data.sensors.iter().map(|(_, x)| tracker.track(x)).collect();
+    // The noise floor of a track: stated, or measured on orders that no rotor excites.
+    let floors: Vec<f64> = match opts.track_floor_pct {
+        Some(p) => meas.iter().map(|so| so.iter().map(|tr| 0.01 * p * tr.iter().map(|z| z.norm()).fold(0.0, f64::max)).fold(0.0, f64::max)).collect(),
+        None => {
+            let off = off_orders(&spin_ratios);
+            if off.is_empty() {
+                return Err(InputError::in_file(system, "no order free of the rotors' harmonics to measure the noise floor on; state the floor").into());
+            }
+            let tr_off = Tracker::new(data, &hist, off.iter().map(|&r| TrackedOrder { label: format!("{r:.2}x (noise)"), rotor: 0, ratio: r }).collect())?;
+            let fl: Vec<f64> = data.sensors.iter().map(|(_, x)| noise_floor(&tr_off.track(x))).collect();
+            notes.push(format!(
+                "noise floor of the order tracks measured on {} orders no rotor excites ({}): {} per sensor (1 sigma per component, sensor units)",
+                off.len(),
+                off.iter().map(|r| format!("{r:.2}")).collect::<Vec<_>>().join(", "),
+                fl.iter().map(|v| format!("{v:.2e}")).collect::<Vec<_>>().join(", ")
+            ));
+            fl
+        }
+    };
     let sigma: Vec<Vec<Vec<f64>>> = meas
         .iter()
-        .map(|so| {
-            so.iter()
-                .map(|tr| {
-                    let pk = tr.iter().map(|z| z.norm()).fold(0.0, f64::max);
-                    tr.iter().map(|z| ((0.01 * opts.track_floor_pct * pk).powi(2) + (0.01 * opts.track_noise_pct * z.norm()).powi(2)).sqrt().max(1e-30)).collect()
-                })
-                .collect()
-        })
+        .zip(&floors)
+        .map(|(so, fl)| so.iter().map(|tr| tr.iter().map(|z| (fl.powi(2) + (0.01 * opts.track_noise_pct * z.norm()).powi(2)).sqrt().max(1e-30)).collect()).collect())
         .collect();
     // Speed deficit blocks of 0.02 s (short enough to keep the drive train's torsional
     // transients, which carry the drive stiffness; the mean over a longer block is near zero),
@@ -1138,7 +1292,10 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
         }
         None
     };
-    let obs = Obs { data, sensor_model, tracker, meas, sigma, speed };
+    if !(opts.calibration_pct >= 0.0) {
+        return Err(InputError::Entity(format!("calibration {} %: must be >= 0", opts.calibration_pct)).into());
+    }
+    let mut obs = Obs { data, sensor_model, tracker, meas, sigma, correction: None, calibration: 0.01 * opts.calibration_pct, speed };
     let n_rows = obs.track_rows() + obs.speed.as_ref().map_or(0, |s| s.meas.len());
     method.push(format!("order tracks: 1x of {} at {} sensors on {} rpm blocks of {:.3} s, model by the modal run-up equations integrated along the measured speed (Newmark, step <= 1/(20 f_max))", obs.tracker.orders.iter().map(|o| o.label.clone()).collect::<Vec<_>>().join(", "), obs.meas.len(), obs.tracker.grid.len(), obs.tracker.block as f64 * data.dt));
     // Nominal and unit responses in one integration.
@@ -1162,7 +1319,7 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     log(format!("integrating the nominal run-up and {} unit load cases", unit_loads.len()));
     let resp = respond(&mm, &hist, &cases, n, f_max);
     evaluations += 1;
-    let nom_tracks = obs.tracks_of(&resp[0], None);
+    let mut nom_tracks = obs.tracks_of(&resp[0], None);
     let unit_tracks: Vec<Tracks> = (0..unit_loads.len())
         .map(|i| {
             let runout = tilt.as_ref().filter(|_| i >= tilt_at).map(|(_, y)| (&y[i - tilt_at][..], unit_loads[i].ratio));
@@ -1172,10 +1329,43 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     // Nominal speed deficit (free spin).
     let nom_speed: Option<Vec<f64>> = if obs.speed.is_some() {
         log("nonlinear free-spin run of the nominal model".into());
-        let (dt, d) = speed_run(&mut nominal, &data.command)?;
+        let run = free_spin_run(&mut nominal, &data.command)?;
         evaluations += 1;
         method.push("speed deficit: command minus measured reference rpm in 0.02 s blocks, model by the nonlinear free-spin run-up (drive connector)".into());
-        Some(obs.speed_model(dt, &d))
+        if opts.nonlinearity_correction {
+            // The linear modal equations miss what the connectors' nonlinearity does to the
+            // tracks (bearing load-deflection, contact). The nominal nonlinear run is at hand:
+            // its tracks minus the linear equations' along its own speed, moved onto the
+            // data's grid, correct every model prediction to first order (as the refined mesh
+            // corrects a part's frequencies).
+            let nl_data = RunupData {
+                source: data.source.clone(),
+                dt: run.dt,
+                rpm: run.rpm.clone(),
+                angle: run.angle.clone(),
+                sensors: data.sensors.iter().zip(&obs.sensor_model).map(|((n, _), &ms)| (n.clone(), run.sensors[ms].clone())).collect(),
+                command: data.command,
+                free_spin: true,
+            };
+            let hist_nl = SpeedHistory::from_angle(&run.angle, run.dt);
+            let tr_nl = Tracker::new(&nl_data, &hist_nl, obs.tracker.orders.clone())?;
+            let lin = respond(&mm, &hist_nl, &[nom_loads.iter().collect()], run.angle.len(), f_max);
+            evaluations += 1;
+            let mut delta: Tracks = nl_data.sensors.iter().map(|(_, x)| tr_nl.track(x)).collect();
+            let lin_t: Tracks = obs.sensor_model.iter().map(|&ms| tr_nl.track(&lin[0][ms])).collect();
+            add_scaled(&mut delta, &lin_t, -1.0);
+            let delta = regrid(&tr_nl.grid, &delta, &obs.tracker.grid);
+            let (mut num, mut den) = (0.0, 0.0);
+            for (d, m) in delta.iter().flatten().flatten().zip(obs.meas.iter().flatten().flatten()) {
+                num += d.norm_sqr();
+                den += m.norm_sqr();
+            }
+            notes.push(format!("nonlinearity correction: the nominal nonlinear run departs from the linear modal equations by {:.2} % RMS of the measured tracks; added to every model track", 100.0 * (num / den.max(1e-300)).sqrt()));
+            method.push("model tracks: linear modal equations plus the nominal nonlinear-minus-linear difference (first-order nonlinearity correction)".into());
+            obs.correction = Some(delta);
+            nom_tracks = obs.corrected(nom_tracks);
+        }
+        Some(obs.speed_model(run.dt, &run.deficit))
     } else {
         None
     };
@@ -1188,7 +1378,7 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     let n_speed = obs.speed.as_ref().map_or(0, |s| s.meas.len());
     let gap_found = chi_track_nom > no_effect_threshold(obs.track_rows()) || (n_speed > 0 && chi_speed_nom > no_effect_threshold(n_speed));
     let gap_before = obs.gap(&nom_tracks, nom_speed.as_deref(), chi_nom, n_rows);
-    log(format!("nominal chi-square {chi_nom:.1} over {n_rows} rows (threshold {threshold:.1})"));
+    log(format!("nominal chi-square {chi_nom:.1} over {n_rows} rows (threshold {threshold:.1}): tracks {chi_track_nom:.1} over {} rows, speed {chi_speed_nom:.1} over {n_speed}; sensor gains {:?}", obs.track_rows(), obs.track_fit(&nom_tracks).1));
     // Speed deficit of a model with added point masses (fitted imbalances).
     let speed_with = |pms: Vec<PointMass>| -> anyhow::Result<Option<Vec<f64>>> {
         if obs.speed.is_none() || pms.is_empty() {
@@ -1285,7 +1475,7 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
             let mut cases: Vec<Vec<&RotatingLoad>> = vec![loads1.iter().collect()];
             cases.extend(ul.iter().map(|l| vec![l]));
             let r1 = respond(&ModalMats::of(&s1), &hist, &cases, n, f_max);
-            let mut base1 = obs.tracks_of(&r1[0], None);
+            let mut base1 = obs.corrected(obs.tracks_of(&r1[0], None));
             // The tilt part of the first step stays a load on the model (its units barely
             // change with the masses).
             for (q, w) in which.iter().enumerate() {
@@ -1336,7 +1526,7 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
                         let s = solve_table(&scaled(&base, paths, f)?, system, cache_dir, &variant, Some(&nominal.model))?;
                         let (loads, _) = rotating_loads(&s, true, true)?;
                         let r = respond(&ModalMats::of(&s), &hist, &[loads.iter().collect()], n, f_max);
-                        let t = obs.tracks_of(&r[0], None);
+                        let t = obs.corrected(obs.tracks_of(&r[0], None));
                         Ok((obs.track_chi2(&t) + chi_speed, t))
                     };
                     let (f, _, sx, tracks, ev) = scan(&eval)?;
@@ -1497,7 +1687,7 @@ pub fn format_runup_diagnosis(d: &RunupDiagnosis) -> String {
 }
 
 /// `rotorcms diagnose SYSTEM.toml --measured RUNUP_DATA`.
-pub fn diagnose_runup_command(system: &Path, measured: &Path, effects: Option<&str>, noise_pct: Option<f64>, json_out: Option<&Path>, cache_dir: &Path) -> anyhow::Result<RunupDiagnosis> {
+pub fn diagnose_runup_command(system: &Path, measured: &Path, effects: Option<&str>, noise_pct: Option<f64>, calibration_pct: Option<f64>, json_out: Option<&Path>, cache_dir: &Path) -> anyhow::Result<RunupDiagnosis> {
     let mut opts = RunupDiagnoseOptions { verbose: std::env::var_os("ROTORCMS_VERBOSE").is_some(), ..Default::default() };
     if let Some(e) = effects {
         opts.effects = RunupEffect::parse_list(e)?;
@@ -1507,6 +1697,12 @@ pub fn diagnose_runup_command(system: &Path, measured: &Path, effects: Option<&s
             return Err(InputError::Entity(format!("--noise-pct {n}: must be > 0")).into());
         }
         opts.track_noise_pct = n;
+    }
+    if let Some(c) = calibration_pct {
+        if !(c.is_finite() && c >= 0.0) {
+            return Err(InputError::Entity(format!("--calibration-pct {c}: must be >= 0")).into());
+        }
+        opts.calibration_pct = c;
     }
     let text = std::fs::read_to_string(system).map_err(|e| InputError::in_file(system, format!("cannot read: {e}")))?;
     let base: toml::Table = toml::from_str(&text).map_err(|e| InputError::in_file(system, e.message().trim().to_string()))?;
@@ -1518,4 +1714,50 @@ pub fn diagnose_runup_command(system: &Path, measured: &Path, effects: Option<&s
         crate::atomic_write::write_atomic(j, serde_json::to_string_pretty(&d)?.as_bytes())?;
     }
     Ok(d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn off_orders_keep_clear_of_every_rotor_line() {
+        // The default machine: shaft 1, sleeve 0.7, motor 3 per reference revolution.
+        let q = [1.0, 0.7, 3.0];
+        let off = off_orders(&q);
+        assert!(!off.is_empty() && off.len() <= 8, "{off:?}");
+        for o in &off {
+            for (a, b) in [(1.0, 0.0), (0.7, 0.0), (0.3, 0.0), (1.4, 0.0), (1.7, 0.0), (2.0, 0.0), (2.3, 0.0), (3.0, 0.0)] {
+                assert!((o - a - b).abs() >= 0.149, "{o} too close to the line {a}");
+            }
+        }
+        // A single rotor: the lines are 1 and 2 only.
+        let one = off_orders(&[1.0]);
+        assert!(one.iter().all(|o| (o - 1.0f64).abs() >= 0.149 && (o - 2.0f64).abs() >= 0.149));
+    }
+
+    #[test]
+    fn noise_floor_of_complex_gaussian_phasors() {
+        // Components of 1 sigma = 2e-6: the Rayleigh median over sqrt(2 ln 2) gives it back.
+        let mut rng = crate::diagnosis::bench::Rng::new(9);
+        let t: Vec<Vec<C64>> = (0..4).map(|_| (0..500).map(|_| C64::new(2e-6 * rng.normal(), 2e-6 * rng.normal())).collect()).collect();
+        let s = noise_floor(&t);
+        assert!((s / 2e-6 - 1.0).abs() < 0.05, "floor {s:e}");
+        assert_eq!(noise_floor(&[]), 0.0);
+    }
+
+    #[test]
+    fn regrid_interpolates_in_rpm_either_direction() {
+        let from = [1000.0, 2000.0, 3000.0];
+        let t: Tracks = vec![vec![vec![C64::new(1.0, 0.0), C64::new(3.0, 2.0), C64::new(5.0, 0.0)]]];
+        let g = regrid(&from, &t, &[1500.0, 2500.0, 500.0, 4000.0]);
+        assert!((g[0][0][0] - C64::new(2.0, 1.0)).norm() < 1e-12);
+        assert!((g[0][0][1] - C64::new(4.0, 1.0)).norm() < 1e-12);
+        assert!((g[0][0][2] - C64::new(1.0, 0.0)).norm() < 1e-12, "nearest below");
+        assert!((g[0][0][3] - C64::new(5.0, 0.0)).norm() < 1e-12, "nearest above");
+        // A run-down grid (falling rpm) gives the same values.
+        let rev: Tracks = vec![vec![t[0][0].iter().rev().cloned().collect()]];
+        let h = regrid(&[3000.0, 2000.0, 1000.0], &rev, &[1500.0, 2500.0]);
+        assert!((h[0][0][0] - g[0][0][0]).norm() < 1e-12 && (h[0][0][1] - g[0][0][1]).norm() < 1e-12);
+    }
 }

@@ -356,7 +356,9 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
                     if f < c.range[0] || f > c.range[1] {
                         continue;
                     }
-                    let e = fit(system, measured, source, cache_dir, &[c], &variant, 0, Some(&[f]))?;
+                    // A scan point where a measured mode finds no partner (the factor moved
+                    // a mode out of the pairing window) is no start: skipped.
+                    let Ok(e) = fit(system, measured, source, cache_dir, &[c], &variant, 0, Some(&[f])) else { continue };
                     let x = chi2(&e.errors, &e.macs, &sigma, opts);
                     if x < best.1 {
                         best = (f, x);

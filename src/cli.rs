@@ -914,6 +914,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::Diagnose { calibration_pct: Some(_), measured, .. } => Err(crate::error::InputError::Entity(format!("--calibration-pct applies to run-up time data; {} holds modes or FRFs (their calibration is in the stated noise)", measured.display())).into()),
         Command::Diagnose { model, measured, effects, noise_pct, json, plots, cache, .. } if model.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) && model.is_file() && crate::updating::system::is_system_file(&model)? => {
             let _ = plots;
             keep_freed_memory();

@@ -41,6 +41,8 @@ fn malformed_meshes_give_located_errors_and_nonzero_exit() {
 fn bad_arguments_are_input_errors() {
     let deck = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/abaqus_block/blockC3D20.inp");
     let d = deck.to_str().unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let (bit, table) = (root.join("substructures/core_bit_thesis.toml"), root.join("tests/data/updating/core_bit_table_6_1.toml"));
     for args in [
         vec!["modal", d, "--fmax", "-5"],
         vec!["modal", d, "--material", "1,2"],
@@ -49,6 +51,8 @@ fn bad_arguments_are_input_errors() {
         vec!["reduce", d, "--interface", "x=rbe9:SET-1"],
         vec!["reduce", d, "--interface", "x=rbe3:NO_SUCH_SET"],
         vec!["reduce", d],
+        // The calibration prior is a run-up option: on modes it would be silently unused.
+        vec!["diagnose", bit.to_str().unwrap(), "--measured", table.to_str().unwrap(), "--calibration-pct", "1"],
     ] {
         let (code, err) = run(&args);
         assert_eq!(code, 2, "{args:?}: exit {code}: {err}");

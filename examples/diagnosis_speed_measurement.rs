@@ -14,7 +14,7 @@ use rotorcms::diagnosis::bench::{BENCH_PART, Rng};
 use rotorcms::diagnosis::gap::evaluate;
 use rotorcms::diagnosis::{EffectKind, PartContext};
 use rotorcms::ema::identify::FrfKind;
-use rotorcms::ema::synth::{Measurement, ModalModel, synthesize};
+use rotorcms::ema::synth::{Measurement, synthesize};
 use rotorcms::ema::uff::{Dataset, Function58, Node, Nodes, write_uff};
 use rotorcms::mesh::generators::parse_part_toml;
 
@@ -62,21 +62,7 @@ fn main() -> anyhow::Result<()> {
     let inputs: Vec<(i64, i64)> = refs.iter().map(|&(p, d)| ((p + 1) as i64, d)).collect();
     let in_index: Vec<usize> = refs.iter().map(|&(p, d)| 3 * nodes[p] + d as usize - 1).collect();
     let mut rng = Rng::new(11);
-    let mut zeta = vec![0.0; tev.shapes.len()];
-    for m in &tev.modes {
-        let zz = (0.0005f64.ln() + 10f64.ln() * rng.uniform()).exp();
-        for &j in &m.members {
-            if j < zeta.len() {
-                zeta[j] = zz;
-            }
-        }
-    }
-    let model = ModalModel {
-        frequency_hz: tev.raw_frequencies_hz.clone(),
-        damping_ratio: zeta,
-        at_outputs: tev.shapes.iter().map(|u| out_index.iter().map(|&i| u[i]).collect()).collect(),
-        at_inputs: tev.shapes.iter().map(|u| in_index.iter().map(|&i| u[i]).collect()).collect(),
-    };
+    let model = rotorcms::diagnosis::bench::truth_modal_model(&tev, &out_index, &in_index, (0.0005, 0.005), &mut rng);
     let df = 1.25;
     let nl = ((band.1 - band.0) / df).floor() as usize + 1;
     let node_coords: Vec<(u64, [f64; 3])> = nodes.iter().enumerate().map(|(k, &n)| ((k + 1) as u64, tmesh.coords[n])).collect();

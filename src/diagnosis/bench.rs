@@ -70,6 +70,12 @@ impl Rng {
     pub fn new(seed: u64) -> Self {
         Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
     }
+    /// The generator of one bench case's measurement noise, independent of the generator
+    /// that draws the cases: drawn from that one, the noise of case k would shift the draws
+    /// of case k + 1 by its own count, which correlates the class sequence with the noise.
+    pub fn for_case(seed: u64, case: usize) -> Self {
+        Rng::new(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ (case as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+    }
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -299,6 +305,27 @@ fn sensor_nodes(mesh: &crate::mesh::Mesh, ctx: &PartContext, t: &FrfTest) -> Vec
     out
 }
 
+/// The modal model of a truth's modes at the measured DOFs (outputs, inputs), with a
+/// log-uniform modal damping ratio in `damping` drawn per collapsed mode (the members of a
+/// double mode share it).
+pub fn truth_modal_model(truth: &super::gap::Evaluation, out_index: &[usize], in_index: &[usize], damping: (f64, f64), rng: &mut Rng) -> ModalModel {
+    let mut zeta = vec![0.0; truth.shapes.len()];
+    for m in &truth.modes {
+        let z = (damping.0.ln() + (damping.1 / damping.0).ln() * rng.uniform()).exp();
+        for &j in &m.members {
+            if j < zeta.len() {
+                zeta[j] = z;
+            }
+        }
+    }
+    ModalModel {
+        frequency_hz: truth.raw_frequencies_hz.clone(),
+        damping_ratio: zeta,
+        at_outputs: truth.shapes.iter().map(|u| out_index.iter().map(|&i| u[i]).collect()).collect(),
+        at_inputs: truth.shapes.iter().map(|u| in_index.iter().map(|&i| u[i]).collect()).collect(),
+    }
+}
+
 /// The FRF measurement of a truth: synthesize, identify, type. Returns the measured modes
 /// (with shapes, damping and types), the noise (percent) the identification supports, and
 /// the report of the case.
@@ -315,22 +342,7 @@ fn measure_frf(tmesh: &crate::mesh::Mesh, truth: &super::gap::Evaluation, ctx: &
     }
     let inputs: Vec<(i64, i64)> = test.inputs.iter().map(|&(s, a, d)| (((s * test.around + a) + 1) as i64, d)).collect();
     let in_index: Vec<usize> = test.inputs.iter().map(|&(s, a, d)| 3 * nodes[s * test.around + a] + d as usize - 1).collect();
-    // Damping per collapsed mode (the members of a double mode share it).
-    let mut zeta = vec![0.0; truth.shapes.len()];
-    for m in &truth.modes {
-        let z = (test.damping.0.ln() + (test.damping.1 / test.damping.0).ln() * rng.uniform()).exp();
-        for &j in &m.members {
-            if j < zeta.len() {
-                zeta[j] = z;
-            }
-        }
-    }
-    let model = ModalModel {
-        frequency_hz: truth.raw_frequencies_hz.clone(),
-        damping_ratio: zeta,
-        at_outputs: truth.shapes.iter().map(|u| out_index.iter().map(|&i| u[i]).collect()).collect(),
-        at_inputs: truth.shapes.iter().map(|u| in_index.iter().map(|&i| u[i]).collect()).collect(),
-    };
+    let model = truth_modal_model(truth, &out_index, &in_index, test.damping, rng);
     let nl = ((band.1 - band.0) / test.df_hz).floor() as usize + 1;
     let meas = Measurement {
         freq_hz: (0..nl).map(|k| band.0 + k as f64 * test.df_hz).collect(),

@@ -352,6 +352,7 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
                 // (a stiffer housing swaps which mode pairs with which, and the first steps
                 // go the wrong way).
                 let mut best = (1.0, chi_nom);
+                let mut scanned = 0;
                 for f in START_SCAN {
                     if f < c.range[0] || f > c.range[1] {
                         continue;
@@ -359,13 +360,14 @@ pub fn diagnose_system(system: &Path, measured: &MeasuredModes, source: &ShapeSo
                     // A scan point where a measured mode finds no partner (the factor moved
                     // a mode out of the pairing window) is no start: skipped.
                     let Ok(e) = fit(system, measured, source, cache_dir, &[c], &variant, 0, Some(&[f])) else { continue };
+                    scanned += e.evaluations;
                     let x = chi2(&e.errors, &e.macs, &sigma, opts);
                     if x < best.1 {
                         best = (f, x);
                     }
                 }
                 let mut out = fit(system, measured, source, cache_dir, &[c], &variant, 8, Some(&[best.0]))?;
-                out.evaluations += START_SCAN.len();
+                out.evaluations += scanned;
                 // The gap before is the nominal one whatever the start.
                 out.errors_before = nominal.errors_before.clone();
                 out.macs_before = nominal.macs_before.clone();

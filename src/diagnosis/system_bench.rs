@@ -164,10 +164,8 @@ pub fn run_system_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64
                 apply(&mut t, &parse_path(p).map_err(|m| anyhow::anyhow!("{p}: {m}"))?, &ParamValue::Num(factor), true).map_err(|m| anyhow::anyhow!("{p}: {m}"))?;
             }
         }
-        // Noise and gains from a generator of the case's own: drawn from the class generator
-        // they would shift its next draws by the number of modes measured, which correlates
-        // the class sequence with the noise (as found in the run-up bench).
-        let mut noise = Rng::new(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ (case as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        // Noise and gains from the case's own generator (see `Rng::for_case`).
+        let mut noise = Rng::for_case(seed, case);
         let all: Vec<usize> = (0..n_modes).collect();
         let raw = synthetic_measurement(&toml::to_string(&t)?, system, cache_dir, &sensors, &all, None)?;
         let raw_path = work.join(format!("case_{case}_all.toml"));

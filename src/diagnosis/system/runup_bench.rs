@@ -202,7 +202,7 @@ pub fn run_runup_bench(system: &Path, cache_dir: &Path, cases: usize, seed: u64,
         // of its own per case: the ~10^5 noise draws per case would otherwise space the next
         // case's draws by a fixed stride of the splitmix sequence, which correlates them
         // (the first runs drew bearing damping in 12 of 26 cases).
-        let mut rng = Rng::new(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ (case as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut rng = Rng::for_case(seed, case);
         for s in sig.iter_mut() {
             let rms = (s.iter().map(|v| v * v).sum::<f64>() / s.len().max(1) as f64).sqrt();
             let g = 1.0 + CALIBRATION * rng.normal();

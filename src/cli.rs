@@ -194,6 +194,10 @@ pub enum Command {
         /// Refinement of the truth mesh (default: the diagnosed refinement + 1).
         #[arg(long)]
         truth_refinement: Option<usize>,
+        /// Part level: diagnose only these case numbers (comma-separated); the others are
+        /// drawn and measured but not diagnosed, so a case is the same as in a full run.
+        #[arg(long, value_delimiter = ',')]
+        only: Option<Vec<usize>>,
         /// Write the cases and the confusion matrix as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -282,18 +286,8 @@ pub enum Command {
     Runup {
         /// System file (.toml).
         system: PathBuf,
-        /// Start speed of the reference rotor (rpm), default the model's speed range start.
-        #[arg(long)]
-        from: Option<f64>,
-        /// End speed (rpm), default the model's speed range end.
-        #[arg(long)]
-        to: Option<f64>,
-        /// Ramp duration (s).
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        /// Time step (s), default 1 / (20 f_max).
-        #[arg(long)]
-        dt: Option<f64>,
+        #[command(flatten)]
+        ramp: RampArgs,
         /// Output directory.
         #[arg(long, default_value = "runup")]
         out: PathBuf,
@@ -333,18 +327,8 @@ pub enum Command {
         /// Secant steps after the trial run (one run-up each).
         #[arg(long, default_value_t = 2)]
         iterations: usize,
-        /// Start speed (rpm), default the model's speed range start.
-        #[arg(long)]
-        from: Option<f64>,
-        /// End speed (rpm), default the model's speed range end.
-        #[arg(long)]
-        to: Option<f64>,
-        /// Ramp duration (s).
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        /// Time step (s), default 1 / (20 f_max).
-        #[arg(long)]
-        dt: Option<f64>,
+        #[command(flatten)]
+        ramp: RampArgs,
         /// Output directory.
         #[arg(long, default_value = "balance")]
         out: PathBuf,
@@ -491,6 +475,23 @@ pub enum Command {
     },
 }
 
+/// The commanded speed ramp of the run-up commands (`runup`, `balance`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct RampArgs {
+    /// Start speed of the reference rotor (rpm), default the model's speed range start.
+    #[arg(long)]
+    from: Option<f64>,
+    /// End speed (rpm), default the model's speed range end.
+    #[arg(long)]
+    to: Option<f64>,
+    /// Ramp duration (s).
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// Time step (s), default 1 / (20 f_max).
+    #[arg(long)]
+    dt: Option<f64>,
+}
+
 /// Options shared by the system commands.
 #[derive(clap::Args, Debug, Clone)]
 pub struct SystemArgs {
@@ -629,7 +630,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         Command::Frf { system, input, output, kind, fmax, points, rpm, compare_without, sys, json, png } => {
             crate::system::commands::frf_command(&system, &sys.options(), &input, &output, &kind, fmax, points, rpm, &compare_without, json.as_deref(), png.as_deref())
         }
-        Command::Runup { system, from, to, duration, dt, out, nonlinear, nonlinear_connectors, prescribed_speed, hold, sys } => {
+        Command::Runup { system, ramp: RampArgs { from, to, duration, dt }, out, nonlinear, nonlinear_connectors, prescribed_speed, hold, sys } => {
             let mut solved = crate::system::commands::solve(&system, &sys.options(), &|m: &str| eprintln!("{m}"))?;
             let opts = crate::system::runup::RunupOptions { from_rpm: from, to_rpm: to, duration_s: duration, hold_s: hold, dt, ..Default::default() };
             if nonlinear {
@@ -645,7 +646,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             println!("{}", crate::system::runup::format_summary(&s));
             Ok(())
         }
-        Command::Balance { system, imbalance, trial_mass, trial_angle, iterations, from, to, duration, dt, out, nonlinear, nonlinear_connectors, sys } => {
+        Command::Balance { system, imbalance, trial_mass, trial_angle, iterations, ramp: RampArgs { from, to, duration, dt }, out, nonlinear, nonlinear_connectors, sys } => {
             if !nonlinear && !nonlinear_connectors.is_empty() {
                 return Err(crate::error::InputError::Entity("--nonlinear-connectors needs --nonlinear".into()).into());
             }
@@ -933,6 +934,9 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::DiagnoseBench { system: Some(_), only: Some(_), .. } => {
+            Err(crate::error::InputError::Entity("--only applies to the part-level bench, not with --system".into()).into())
+        }
         Command::DiagnoseBench { cases, seed, json, system: Some(system), cache, runup: true, .. } => {
             keep_freed_memory();
             let b = crate::diagnosis::system::runup_bench::runup_bench_command(&system, &cache, cases, seed, json.as_deref())?;
@@ -945,8 +949,8 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             print!("{}", crate::diagnosis::system_bench::format_system_bench(&b));
             Ok(())
         }
-        Command::DiagnoseBench { cases, seed, setting, truth_refinement, json, .. } => {
-            let b = crate::diagnosis::bench::bench_command(cases, seed, &setting, truth_refinement, json.as_deref())?;
+        Command::DiagnoseBench { cases, seed, setting, truth_refinement, only, json, .. } => {
+            let b = crate::diagnosis::bench::bench_command(cases, seed, &setting, truth_refinement, only, json.as_deref())?;
             print!("{}", crate::diagnosis::bench::format_bench(&b));
             Ok(())
         }

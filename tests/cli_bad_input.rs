@@ -53,6 +53,9 @@ fn bad_arguments_are_input_errors() {
         vec!["reduce", d],
         // The calibration prior is a run-up option: on modes it would be silently unused.
         vec!["diagnose", bit.to_str().unwrap(), "--measured", table.to_str().unwrap(), "--calibration-pct", "1"],
+        // A case number beyond the run, and --only on the system benches (part level only).
+        vec!["diagnose-bench", "--cases", "3", "--only", "1,7"],
+        vec!["diagnose-bench", "--system", "substructures/coring_tool.toml", "--only", "1"],
     ] {
         let (code, err) = run(&args);
         assert_eq!(code, 2, "{args:?}: exit {code}: {err}");

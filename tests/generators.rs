@@ -562,6 +562,54 @@ fn core_bit_sections_pins_and_sets() {
     assert!(((v - exact) / exact).abs() < tol, "volume error {:.2e} vs tolerance {tol:.2e}", ((v - exact) / exact).abs());
 }
 
+/// Crown slots: `count` columns cut `depth` deep from the tip, none at theta = 0 (the tip
+/// sensor stays on a segment), every element still valid, and the volume drops by the cut
+/// columns' share of the slotted crown ring.
+#[test]
+fn core_bit_crown_slots() {
+    let base = default_def("core_bit.toml");
+    let v0 = volume(&generate(&base).unwrap());
+    let mut def = base.clone();
+    let PartGeometry::CoreBit(c) = &mut def.geometry else { panic!() };
+    let depth = 0.4 * c.crown.length;
+    c.crown_slots = Some(rotorcms::mesh::generators::CrownSlotSpec { count: 6, depth });
+    let c = c.clone();
+    let mesh = generate(&def).unwrap();
+    check_mesh("slotted core bit", &mesh);
+    let z_tip = c.connecting_end.length + c.connecting_end.flange_thickness + c.tube.length + c.crown.length;
+    // Elements touching the tip: all crown columns but the six slots.
+    let tip_columns = |m: &Mesh| -> BTreeSet<i64> {
+        let mut cols = BTreeSet::new();
+        for &e in &m.element_sets["CROWN"] {
+            let el = &m.elements[e];
+            let zmax = el.nodes.iter().map(|&n| m.coords[n][2]).fold(f64::MIN, f64::max);
+            if (zmax - z_tip).abs() < 1e-12 {
+                let (sx, sy) = el.nodes.iter().fold((0.0, 0.0), |(a, b), &n| (a + m.coords[n][0], b + m.coords[n][1]));
+                cols.insert((sy.atan2(sx).rem_euclid(2.0 * PI) * 1e6).round() as i64);
+            }
+        }
+        cols
+    };
+    let cols = tip_columns(&mesh);
+    let cols_all = tip_columns(&generate(&base).unwrap());
+    assert_eq!(cols_all.len() - cols.len(), 6, "six columns cut at the tip");
+    let sensor = mesh.node_sets["SENSOR_TIP"][0];
+    let x = mesh.coords[sensor];
+    assert!(x[1].abs() < 1e-9 && (x[2] - z_tip).abs() < 1e-12, "tip sensor on the segment at theta = 0");
+    // Volume removed: 6 of the columns around of the slotted crown ring (uniform columns in the
+    // crown: the pin features only refine the lattice near the pins' angles, away from the slots
+    // by construction of this test's count).
+    let ring = PI * (0.25 * c.crown.outer_diameter.powi(2) - 0.25 * c.crown.inner().powi(2)) * depth;
+    let removed = v0 - volume(&mesh);
+    assert!(removed > 0.0 && removed < ring * 0.5, "removed {removed} of a slotted ring {ring}");
+    // A slot deeper than the crown is an input error naming the field.
+    let mut bad = base.clone();
+    let PartGeometry::CoreBit(b) = &mut bad.geometry else { panic!() };
+    b.crown_slots = Some(rotorcms::mesh::generators::CrownSlotSpec { count: 6, depth: 2.0 * b.crown.length });
+    let e = generate(&bad).unwrap_err().to_string();
+    assert!(e.contains("crown_slots.depth"), "{e}");
+}
+
 #[test]
 fn chuck_inner_sockets_flat_with_chamfer() {
     let def = default_def("chuck_inner.toml");

@@ -418,11 +418,14 @@ pub struct BenchOptions {
     pub frf: FrfTest,
     /// Candidate effects the diagnosis may name (default: the whole part-level library).
     pub effects: Vec<EffectKind>,
+    /// Diagnose only these case numbers (None: all). The other cases are still drawn and
+    /// measured, so that a listed case gets the same truth and noise as in a full run.
+    pub only: Option<Vec<usize>>,
 }
 
 impl Default for BenchOptions {
     fn default() -> Self {
-        BenchOptions { cases: 12, seed: 1, setting: Setting::Frf, truth_refinement: None, frf: FrfTest::default(), effects: ALL_EFFECTS.to_vec() }
+        BenchOptions { cases: 12, seed: 1, setting: Setting::Frf, truth_refinement: None, frf: FrfTest::default(), effects: ALL_EFFECTS.to_vec(), only: None }
     }
 }
 
@@ -473,6 +476,11 @@ impl BenchSetup {
     /// Run one case: truth, measurement, diagnosis, score. A failed identification or
     /// diagnosis is a wrong case (reported through `progress`).
     pub fn case(&self, c: usize, truth: &Truth, rng: &mut Rng, progress: &dyn Fn(&str)) -> anyhow::Result<CaseResult> {
+        self.case_if(c, truth, rng, progress, true).map(|r| r.unwrap_or_else(|| failed_case(c, truth, 0.0, None)))
+    }
+
+    /// `case`, or only its measurement (the draws it takes from `rng`) when `diagnose` is false.
+    fn case_if(&self, c: usize, truth: &Truth, rng: &mut Rng, progress: &dyn Fn(&str), diagnose: bool) -> anyhow::Result<Option<CaseResult>> {
         let bo = &self.options;
         let (effs, vals): (Vec<EffectKind>, Vec<Vec<f64>>) = match truth.effect {
             Some(e) => (vec![e], vec![truth.values.clone()]),
@@ -496,7 +504,7 @@ impl BenchSetup {
                     }
                     Err(e) => {
                         progress(&format!("case {c}: identification failed: {e:#}"));
-                        return Ok(failed_case(c, truth, t0.elapsed().as_secs_f64(), None));
+                        return Ok(diagnose.then(|| failed_case(c, truth, t0.elapsed().as_secs_f64(), None)));
                     }
                 }
             }
@@ -514,11 +522,14 @@ impl BenchSetup {
                 i.seconds
             ));
         }
+        if !diagnose {
+            return Ok(None);
+        }
         let d: Diagnosis = match diagnose_prepared(&self.prep, &meas, &opts) {
             Ok(d) => d,
             Err(e) => {
                 progress(&format!("case {c}: diagnosis failed: {e:#}"));
-                return Ok(failed_case(c, truth, t0.elapsed().as_secs_f64(), frf_info));
+                return Ok(Some(failed_case(c, truth, t0.elapsed().as_secs_f64(), frf_info)));
             }
         };
         let diagnosed: Vec<String> = d.diagnosis.effects.iter().map(|e| e.name.clone()).collect();
@@ -556,7 +567,7 @@ impl BenchSetup {
             d.evaluations,
             d.surrogate_evaluations
         ));
-        Ok(r)
+        Ok(Some(r))
     }
 }
 
@@ -568,7 +579,11 @@ pub fn run_bench(bo: &BenchOptions, progress: &dyn Fn(&str), json: Option<&Path>
     let mut out = Vec::new();
     for c in 0..bo.cases {
         let truth = draw(&mut rng, &setup.nominal);
-        out.push(setup.case(c, &truth, &mut rng, progress)?);
+        let wanted = bo.only.as_ref().is_none_or(|o| o.contains(&c));
+        match setup.case_if(c, &truth, &mut rng, progress, wanted)? {
+            Some(r) => out.push(r),
+            None => continue,
+        }
         if let Some(j) = json {
             let text = serde_json::to_string_pretty(&score(out.clone(), bo.seed, bo.setting))?;
             crate::atomic_write::write_atomic(j, text.as_bytes()).with_context(|| format!("writing {}", j.display()))?;
@@ -627,11 +642,14 @@ pub fn format_bench(b: &BenchResult) -> String {
 }
 
 /// `rotorcms diagnose-bench [--cases N] [--seed S] [--setting frf|modes] [--truth-refinement R] [--json OUT]`.
-pub fn bench_command(cases: usize, seed: u64, setting: &str, truth_refinement: Option<usize>, json: Option<&Path>) -> anyhow::Result<BenchResult> {
+pub fn bench_command(cases: usize, seed: u64, setting: &str, truth_refinement: Option<usize>, only: Option<Vec<usize>>, json: Option<&Path>) -> anyhow::Result<BenchResult> {
     if cases == 0 {
         return Err(crate::error::InputError::Entity("--cases 0: need at least one case".into()).into());
     }
-    let bo = BenchOptions { cases, seed, setting: Setting::parse(setting)?, truth_refinement, ..Default::default() };
+    if let Some(k) = only.as_ref().and_then(|o| o.iter().find(|&&k| k >= cases)) {
+        return Err(crate::error::InputError::Entity(format!("--only {k}: case numbers run from 0 to --cases - 1 = {}", cases - 1)).into());
+    }
+    let bo = BenchOptions { cases, seed, setting: Setting::parse(setting)?, truth_refinement, only, ..Default::default() };
     let t0 = std::time::Instant::now();
     let mut b = run_bench(&bo, &|l| eprintln!("{l}"), json)?;
     b.seconds = t0.elapsed().as_secs_f64();

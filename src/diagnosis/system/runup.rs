@@ -1378,7 +1378,10 @@ pub fn diagnose_runup(system: &Path, data: &RunupData, cache_dir: &Path, opts: &
     let n_speed = obs.speed.as_ref().map_or(0, |s| s.meas.len());
     let gap_found = chi_track_nom > no_effect_threshold(obs.track_rows()) || (n_speed > 0 && chi_speed_nom > no_effect_threshold(n_speed));
     let gap_before = obs.gap(&nom_tracks, nom_speed.as_deref(), chi_nom, n_rows);
-    log(format!("nominal chi-square {chi_nom:.1} over {n_rows} rows (threshold {threshold:.1}): tracks {chi_track_nom:.1} over {} rows, speed {chi_speed_nom:.1} over {n_speed}; sensor gains {:?}", obs.track_rows(), obs.track_fit(&nom_tracks).1));
+    if opts.verbose {
+        // The gains need their own profiled fit: only worth it when the line is printed.
+        log(format!("nominal chi-square {chi_nom:.1} over {n_rows} rows (threshold {threshold:.1}): tracks {chi_track_nom:.1} over {} rows, speed {chi_speed_nom:.1} over {n_speed}; sensor gains {:?}", obs.track_rows(), obs.track_fit(&nom_tracks).1));
+    }
     // Speed deficit of a model with added point masses (fitted imbalances).
     let speed_with = |pms: Vec<PointMass>| -> anyhow::Result<Option<Vec<f64>>> {
         if obs.speed.is_none() || pms.is_empty() {

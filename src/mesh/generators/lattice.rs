@@ -204,7 +204,7 @@ impl Lattice {
         self.tags[self.idx(i, k, j)]
     }
     /// Angle of corner k with periodic continuation (k may equal nt).
-    fn theta_at(&self, k: usize) -> f64 {
+    pub(crate) fn theta_at(&self, k: usize) -> f64 {
         let nt = self.nt();
         self.theta[k % nt] + TAU * (k / nt) as f64
     }

@@ -14,7 +14,7 @@ mod parts;
 mod spec;
 
 pub use spec::{
-    ChuckInnerSpec, ChuckOuterSpec, ConnectingEndSpec, CoreBitSpec, MaterialSpec, PartDefinition,
+    ChuckInnerSpec, ChuckOuterSpec, ConnectingEndSpec, CoreBitSpec, CrownSlotSpec, MaterialSpec, PartDefinition,
     PartGeometry, PinSpec, RingSpec, SeatSpec, SeatSurface, SegmentSpec, ShaftSpec, SleeveSpec,
     SocketSpec, TubeSpec, parse_part_toml, read_part_toml, validate,
 };

@@ -230,6 +230,9 @@ pub(crate) fn core_bit(def: &PartDefinition, c: &CoreBitSpec) -> Result<Mesh, St
     });
     let mut zb = vec![0.0, pz0, pz1, z_ce, z_fl, z_te, z_tip];
     zb.extend(seat);
+    if let Some(sl) = &c.crown_slots {
+        zb.push(z_tip - sl.depth);
+    }
     let z = z_lattice(zb, c.axial_element_size, f);
     let half = (0.5 * p.width / ro_ce).asin();
     let theta = feature_theta(p.count, half, p.width_elements * f, c.n_circumferential * f);
@@ -245,6 +248,23 @@ pub(crate) fn core_bit(def: &PartDefinition, c: &CoreBitSpec) -> Result<Mesh, St
     }
     lat.fill((ri_t, ro_t), (z_fl, z_te), None, Some(1), 0);
     lat.fill((ri_cr, ro_cr), (z_te, z_tip), None, Some(2), 0);
+    if let Some(sl) = &c.crown_slots {
+        // One lattice column per slot, nearest to (q + 1/2) * pitch.
+        let nt = lat.nt();
+        let centre = |k: usize| lat.center(0, k, 0).1;
+        let mut cols: Vec<usize> = (0..sl.count)
+            .map(|q| {
+                let a = TAU * (q as f64 + 0.5) / sl.count as f64;
+                (0..nt).min_by(|&x, &y| wrap_pi(centre(x) - a).abs().total_cmp(&wrap_pi(centre(y) - a).abs())).unwrap_or(0)
+            })
+            .collect();
+        cols.dedup();
+        if cols.len() < sl.count {
+            return Err(format!("crown_slots.count {} does not fit {} elements around", sl.count, nt));
+        }
+        let arcs: Vec<(f64, f64)> = cols.iter().map(|&k| (lat.theta_at(k), lat.theta_at(k + 1))).collect();
+        lat.fill((ri_cr, ro_cr), (z_tip - sl.depth, z_tip), Some(&arcs), None, 0);
+    }
     let centers: Vec<f64> = (0..p.count).map(|q| TAU * q as f64 / p.count as f64).collect();
     for (q, &tc) in centers.iter().enumerate() {
         lat.fill((ro_ce, r_pin), (pz0, pz1), Some(&[(tc - half, tc + half)]), Some(0), q as u32 + 1);

@@ -249,6 +249,18 @@ pub struct PinSpec {
     pub width_elements: usize,
 }
 
+/// Axial slots cut into the crown from the tip, equally spaced, each one lattice column wide
+/// (the column whose centre is nearest to the slot's angle, first slot half a pitch off
+/// theta = 0 so that the tip sensor stays on a segment).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CrownSlotSpec {
+    /// Number of slots (= segments).
+    pub count: usize,
+    /// Axial depth from the tip (m), at most the crown length.
+    pub depth: f64,
+}
+
 part_struct! {
 /// `kind = "core_bit"`: connecting end (z = 0), tube, crown (tip at max z).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -262,6 +274,10 @@ pub struct CoreBitSpec {
     pub connecting_end: ConnectingEndSpec,
     /// Pins on the connecting end.
     pub pins: PinSpec,
+    /// Slots between the diamond segments of the crown (none if absent): a real crown is a
+    /// row of brazed segments, so its tip carries mass without hoop continuity.
+    #[serde(default)]
+    pub crown_slots: Option<CrownSlotSpec>,
     /// Elements around (adjusted to fit the pins).
     #[serde(default = "d_36")]
     pub n_circumferential: usize,
@@ -771,6 +787,20 @@ fn validate_located(def: &PartDefinition) -> Result<(), (String, Option<String>)
                     "pins axial range [{z0}, {z1}] must lie strictly inside the spigot (0, {})",
                     ce.length
                 ));
+            }
+            if let Some(sl) = &b.crown_slots {
+                c.count("crown_slots.count", sl.count, 2);
+                c.pos("crown_slots.depth", sl.depth);
+                if sl.depth > b.crown.length + 1e-12 {
+                    c.fail(format!("crown_slots.depth {} exceeds crown.length {}", sl.depth, b.crown.length));
+                }
+                if 2 * sl.count > b.n_circumferential {
+                    c.fail(format!(
+                        "crown_slots.count {} needs n_circumferential >= {} (a segment between slots)",
+                        sl.count,
+                        2 * sl.count
+                    ));
+                }
             }
             c.count("n_circumferential", b.n_circumferential, 6);
             c.count("tube_wall_layers", b.tube_wall_layers, 1);

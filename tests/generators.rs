@@ -563,12 +563,12 @@ fn core_bit_sections_pins_and_sets() {
 }
 
 /// Crown slots: `count` columns cut `depth` deep from the tip, none at theta = 0 (the tip
-/// sensor stays on a segment), every element still valid, and the volume drops by the cut
-/// columns' share of the slotted crown ring.
+/// sensor stays on a segment), every element still valid, and the volume drops by exactly the
+/// cut columns' share of the slotted crown ring.
 #[test]
 fn core_bit_crown_slots() {
     let base = default_def("core_bit.toml");
-    let v0 = volume(&generate(&base).unwrap());
+    let base_mesh = generate(&base).unwrap();
     let mut def = base.clone();
     let PartGeometry::CoreBit(c) = &mut def.geometry else { panic!() };
     let depth = 0.4 * c.crown.length;
@@ -577,31 +577,38 @@ fn core_bit_crown_slots() {
     let mesh = generate(&def).unwrap();
     check_mesh("slotted core bit", &mesh);
     let z_tip = c.connecting_end.length + c.connecting_end.flange_thickness + c.tube.length + c.crown.length;
-    // Elements touching the tip: all crown columns but the six slots.
-    let tip_columns = |m: &Mesh| -> BTreeSet<i64> {
-        let mut cols = BTreeSet::new();
+    // Centre angles of the crown elements touching the tip: all columns but the six slots.
+    let tip_columns = |m: &Mesh| -> Vec<f64> {
+        let mut cols = Vec::new();
         for &e in &m.element_sets["CROWN"] {
             let el = &m.elements[e];
             let zmax = el.nodes.iter().map(|&n| m.coords[n][2]).fold(f64::MIN, f64::max);
             if (zmax - z_tip).abs() < 1e-12 {
                 let (sx, sy) = el.nodes.iter().fold((0.0, 0.0), |(a, b), &n| (a + m.coords[n][0], b + m.coords[n][1]));
-                cols.insert((sy.atan2(sx).rem_euclid(2.0 * PI) * 1e6).round() as i64);
+                cols.push(sy.atan2(sx).rem_euclid(2.0 * PI));
             }
         }
+        cols.sort_by(f64::total_cmp);
+        cols.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
         cols
     };
     let cols = tip_columns(&mesh);
-    let cols_all = tip_columns(&generate(&base).unwrap());
+    let cols_all = tip_columns(&base_mesh);
     assert_eq!(cols_all.len() - cols.len(), 6, "six columns cut at the tip");
     let sensor = mesh.node_sets["SENSOR_TIP"][0];
     let x = mesh.coords[sensor];
     assert!(x[1].abs() < 1e-9 && (x[2] - z_tip).abs() < 1e-12, "tip sensor on the segment at theta = 0");
-    // Volume removed: 6 of the columns around of the slotted crown ring (uniform columns in the
-    // crown: the pin features only refine the lattice near the pins' angles, away from the slots
-    // by construction of this test's count).
+    // Volume removed: the six slots at 30 + 60 q degrees lie between the three pins (0, 120,
+    // 240 degrees), in the uniform gap columns, whose width is the spacing of two neighbouring
+    // column centres away from the pins (at 60 degrees). Quadratic arcs miss the circle by
+    // O(dtheta^4), so the removed volume matches the ring's share to 1e-4.
+    let near = |a: f64| cols_all.iter().copied().min_by(|p, q| (p - a).abs().total_cmp(&(q - a).abs())).unwrap();
+    let i = cols_all.iter().position(|&t| t == near(PI / 3.0)).unwrap();
+    let width = cols_all[i + 1] - cols_all[i];
     let ring = PI * (0.25 * c.crown.outer_diameter.powi(2) - 0.25 * c.crown.inner().powi(2)) * depth;
-    let removed = v0 - volume(&mesh);
-    assert!(removed > 0.0 && removed < ring * 0.5, "removed {removed} of a slotted ring {ring}");
+    let expected = ring * 6.0 * width / (2.0 * PI);
+    let removed = volume(&base_mesh) - volume(&mesh);
+    assert!(((removed - expected) / expected).abs() < 1e-4, "removed {removed}, expected {expected}");
     // A slot deeper than the crown is an input error naming the field.
     let mut bad = base.clone();
     let PartGeometry::CoreBit(b) = &mut bad.geometry else { panic!() };

@@ -641,7 +641,7 @@ pub fn format_bench(b: &BenchResult) -> String {
     s
 }
 
-/// `rotorcms diagnose-bench [--cases N] [--seed S] [--setting frf|modes] [--truth-refinement R] [--json OUT]`.
+/// `rotorcms diagnose-bench [--cases N] [--seed S] [--setting frf|modes] [--truth-refinement R] [--only K,L] [--json OUT]`.
 pub fn bench_command(cases: usize, seed: u64, setting: &str, truth_refinement: Option<usize>, only: Option<Vec<usize>>, json: Option<&Path>) -> anyhow::Result<BenchResult> {
     if cases == 0 {
         return Err(crate::error::InputError::Entity("--cases 0: need at least one case".into()).into());

@@ -258,6 +258,8 @@ pub(crate) fn core_bit(def: &PartDefinition, c: &CoreBitSpec) -> Result<Mesh, St
                 (0..nt).min_by(|&x, &y| wrap_pi(centre(x) - a).abs().total_cmp(&wrap_pi(centre(y) - a).abs())).unwrap_or(0)
             })
             .collect();
+        // The last slot may snap to column 0 across the seam: sort before deduplicating.
+        cols.sort_unstable();
         cols.dedup();
         if cols.len() < sl.count {
             return Err(format!("crown_slots.count {} does not fit {} elements around", sl.count, nt));
